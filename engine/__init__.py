@@ -1,0 +1,12 @@
+"""Flot: real-time SPH water for Python games, as esper systems backed by numba.
+
+    from engine import Simulation, scenes
+    sim = scenes.build("dam_break")
+    sim.step(1 / 60)
+"""
+from . import runtime  # noqa: F401  (first: sets the OpenMP environment before numba starts)
+from . import materials, scenes
+from .schedule import StepInfo
+from .simulation import Simulation, embed
+
+__all__ = ["Simulation", "embed", "scenes", "materials", "StepInfo", "runtime"]

@@ -1,0 +1,36 @@
+"""Wall boundary particles for a box domain (Akinci et al. 2012, "Versatile rigid-fluid
+coupling for incompressible SPH", ACM TOG 31(4)).
+
+The walls are sampled with the sites of the fluid's own rest lattice that lie just outside the
+box, as many layers as the kernel reaches (``ceil(h/spacing) − 1``; one at h = 2 × spacing).
+Akinci's boundary volume ``V_b = 1 / Σ_k W_bk`` over such a lattice is the same for every site,
+the volume of one rest-lattice particle, so a fluid particle next to a wall sees the same
+density as one deep inside: a still pool is at ρ0 along its floor and walls too.
+"""
+import math
+
+import numpy as np
+
+from .lattice import lattice_kernel_sum
+
+
+def wall_particles(lo, hi, spacing: float, h: float, density_code: int = 0):
+    """(positions (M, dim), volumes (M,)) of the boundary particles around the box [lo, hi]."""
+    lo = np.asarray(lo, np.float64)
+    hi = np.asarray(hi, np.float64)
+    dim = lo.shape[0]
+    layers = max(int(math.ceil(h / spacing - 1e-9)) - 1, 1)
+    axes, inside = [], []
+    for d in range(dim):
+        n = int(math.floor((hi[d] - lo[d]) / spacing + 1e-9))
+        left = lo[d] - (np.arange(layers, 0, -1) - 0.5) * spacing
+        middle = lo[d] + (np.arange(n) + 0.5) * spacing
+        right = hi[d] + (np.arange(1, layers + 1) - 0.5) * spacing
+        axes.append(np.concatenate([left, middle, right]))
+        inside.append(np.concatenate([np.zeros(layers, bool), np.ones(n, bool), np.zeros(layers, bool)]))
+    grids = np.meshgrid(*axes, indexing="ij")
+    in_grids = np.meshgrid(*inside, indexing="ij")
+    interior = np.logical_and.reduce([g for g in in_grids])
+    positions = np.stack([g[~interior] for g in grids], axis=1)
+    volume = 1.0 / lattice_kernel_sum(spacing, h, dim, density_code)
+    return np.ascontiguousarray(positions), np.full(len(positions), volume)

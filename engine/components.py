@@ -1,0 +1,189 @@
+"""Components of a fluid body: plain dataclasses holding struct-of-arrays numpy data.
+
+A body of fluid is one esper entity. Per-particle data lives in ``ParticleArray`` components
+whose ``data`` has one row per particle slot (``capacity`` rows, the first ``Fluid.count``
+active). Adding particles fills free rows, so esper's query cache is not invalidated and the
+numba kernels always see the same array types (no recompiles).
+
+Every ``ParticleArray`` on the entity is reordered by cell each substep by the NeighbourGrid
+system, unless its class says ``recomputed = True`` (rebuilt every substep after the grid, so
+reordering it would be wasted work). A new per-particle quantity is therefore one new subclass:
+nothing else needs to know about it.
+"""
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+import numpy as np
+
+
+# --- the body itself -------------------------------------------------------------------------
+@dataclass(eq=False)
+class Fluid:
+    """Marks an entity as a body of fluid: how many particle rows are active, of how many."""
+    dim: int
+    count: int = 0
+    capacity: int = 0
+    next_id: int = 0      # next stable particle id to hand out
+
+
+@dataclass(eq=False)
+class Kernel:
+    """Smoothing-kernel support ``h`` (metres), the particle ``spacing`` it was chosen for, the
+    density kernel (``density_code`` of engine.kernels.DENSITY_KERNELS, normalised by
+    ``density_constant``) and the 2D/3D constants of the spiky gradient and viscosity
+    Laplacian. ``spiky_grad`` is divided by the rest lattice's gradient normalisation
+    ``gradient_normalisation`` (engine.lattice), so the pressure force is exact for a linear
+    pressure field."""
+    h: float
+    spacing: float
+    density_code: int
+    density_constant: float
+    spiky_grad: float
+    viscosity_laplacian: float
+    gradient_normalisation: float = 1.0
+
+
+@dataclass(eq=False)
+class Material:
+    """Rest density ρ0 (kg/m³) and name of the body's fluid."""
+    name: str
+    rest_density: float
+
+
+@dataclass(eq=False)
+class Viscosity:
+    """Dynamic viscosity μ (Pa·s). Present only on bodies that simulate viscosity."""
+    dynamic: float
+
+
+@dataclass(eq=False)
+class WCSPH:
+    """Weakly compressible SPH state equation (the ``wcsph`` solver).
+
+    ``p = k (ρ − ρ0)`` with ``k = c²`` (linear), or Tait ``p = B((ρ/ρ0)^γ − 1)``, ``B = ρ0 c²/γ``.
+    Negative pressures are clamped to 0 (no tensile instability at the free surface).
+    ``artificial_viscosity`` is Monaghan's α (1992); it damps the acoustic noise that weak
+    compressibility brings, and is 0 to switch it off.
+    """
+    sound_speed: float
+    gamma: float = 1.0                 # 1 = linear state equation, 7 = Tait
+    artificial_viscosity: float = 0.0
+    auto_sound_speed: bool = True      # c follows the scene's fluid height (10·sqrt(2 g H))
+
+    @property
+    def stiffness(self) -> float:
+        """k = c² (m²/s²) of the linear state equation."""
+        return self.sound_speed ** 2
+
+
+@dataclass(eq=False)
+class Gravity:
+    """Uniform body acceleration (m/s²), applied by Integrate."""
+    vector: np.ndarray
+
+
+@dataclass(eq=False)
+class Domain:
+    """Axis-aligned box from ``lo`` to ``hi`` (metres) that no particle leaves."""
+    lo: np.ndarray
+    hi: np.ndarray
+
+
+@dataclass(eq=False)
+class Walls:
+    """How particles that reach the domain's walls rebound: ``restitution`` of the normal
+    velocity (1 = elastic) and Coulomb ``friction`` on the tangential velocity."""
+    restitution: float = 0.0
+    friction: float = 0.0
+
+
+@dataclass(eq=False)
+class StepControl:
+    """Frame → substep policy: CFL number λ (dt ≤ λ h / (c + |v|max), h the support radius) and
+    the cap on substeps per frame. ``max_speed`` is kept up to date by Integrate."""
+    cfl: float = 0.15
+    max_substeps: int = 1000
+    max_speed: float = 0.0
+
+
+# --- per-particle arrays ---------------------------------------------------------------------
+@dataclass(eq=False)
+class ParticleArray:
+    """Base of every per-particle component: ``data`` has one row per particle slot."""
+    data: np.ndarray
+    recomputed: ClassVar[bool] = False
+
+
+class Position(ParticleArray):
+    """(capacity, dim) metres."""
+
+
+class Velocity(ParticleArray):
+    """(capacity, dim) m/s."""
+
+
+class Mass(ParticleArray):
+    """(capacity,) kg."""
+
+
+class ParticleId(ParticleArray):
+    """(capacity,) int64 stable ids: row order changes every substep, ids do not."""
+
+
+class Density(ParticleArray):
+    """(capacity,) kg/m³, from the Density system."""
+    recomputed = True
+
+
+class Pressure(ParticleArray):
+    """(capacity,) Pa, from the pressure solver."""
+    recomputed = True
+
+
+class Acceleration(ParticleArray):
+    """(capacity, dim) m/s²: forces per unit mass, summed by the force systems each substep and
+    consumed (and cleared) by Integrate."""
+    recomputed = True
+
+
+# --- neighbour search ------------------------------------------------------------------------
+@dataclass(eq=False)
+class CellGrid:
+    """Uniform grid of cell size h over the domain padded by one cell (walls' boundary
+    particles lie in the pad). Cell ``c = (iz·ny + iy)·nx + ix``; particles of cell c are rows
+    ``start[c]:start[c+1]`` after sorting."""
+    origin: np.ndarray           # (3,) world position of cell (0,0,0)
+    inv_cell: float
+    dims: np.ndarray             # (3,) int64 cells per axis (nz = 1 in 2D)
+    start: np.ndarray            # (cells+1,) int64
+    fill: np.ndarray             # (cells,) int64 scratch for the counting sort
+    scratch_cell: np.ndarray     # (capacity,) int64 scratch: each row's cell
+    order: np.ndarray            # (capacity,) int64: sorted row k came from row order[k]
+    spares: dict = field(default_factory=dict)   # (dtype, row shape) -> scratch array
+
+
+@dataclass(eq=False)
+class NeighbourList:
+    """Fixed-stride neighbour lists: row i's neighbours are ``index[i, :count[i]]`` (within h,
+    self included for fluid lists). The stride grows when a particle has more neighbours."""
+    index: np.ndarray            # (capacity, stride) int32
+    count: np.ndarray            # (capacity,) int32
+
+
+class FluidNeighbours(NeighbourList):
+    """Fluid particles within h of each fluid particle (itself included)."""
+
+
+class BoundaryNeighbours(NeighbourList):
+    """Boundary particles within h of each fluid particle."""
+
+
+@dataclass(eq=False)
+class BoundaryParticles:
+    """Static wall particles (Akinci et al. 2012), sorted by cell of the same CellGrid.
+
+    They contribute ``ρ0 · volume · W`` to a fluid particle's density and push back with the
+    particle's own (mirrored) pressure."""
+    position: np.ndarray         # (M, dim)
+    volume: np.ndarray           # (M,) m^dim
+    start: np.ndarray            # (cells+1,) int64

@@ -1,0 +1,97 @@
+"""Uniform cell grid: counting sort by cell and fixed-stride neighbour lists.
+
+This is the one neighbour search of Flot. Every other pass loops over the lists it builds
+(``for k in range(count[i]): j = index[i, k]``), so the cell logic is written once, here.
+
+Cells have the size of the kernel support h, so all neighbours of a particle lie in the 3×3
+(3×3×3) block around its cell; after sorting, the three cells of one grid row are one contiguous
+run of rows, so a particle scans 3 runs in 2D and 9 in 3D.
+"""
+import numba
+import numpy as np
+
+from .kernels import separation
+
+
+@numba.njit(inline="always", cache=True)
+def cell_coords(pos, i, origin, inv_cell, dims):
+    """Integer cell (ix, iy, iz) of row i, clamped into the grid."""
+    ix = min(max(int((pos[i, 0] - origin[0]) * inv_cell), 0), dims[0] - 1)
+    iy = min(max(int((pos[i, 1] - origin[1]) * inv_cell), 0), dims[1] - 1)
+    iz = 0
+    if pos.shape[1] == 3:
+        iz = min(max(int((pos[i, 2] - origin[2]) * inv_cell), 0), dims[2] - 1)
+    return ix, iy, iz
+
+
+@numba.njit(cache=True)
+def sort_by_cell(pos, n, origin, inv_cell, dims, start, fill, cell, order):
+    """Counting sort of rows 0..n-1 by cell: fills ``order`` (sorted row k = old row order[k])
+    and ``start`` (cell c holds sorted rows start[c]:start[c+1]). Stable, so deterministic;
+    ``fill`` and ``cell`` are scratch."""
+    ncells = start.shape[0] - 1
+    nx = dims[0]
+    ny = dims[1]
+    start[:] = 0
+    for i in range(n):
+        ix, iy, iz = cell_coords(pos, i, origin, inv_cell, dims)
+        c = (iz * ny + iy) * nx + ix
+        cell[i] = c
+        start[c + 1] += 1
+    for c in range(ncells):
+        start[c + 1] += start[c]
+        fill[c] = start[c]
+    for i in range(n):
+        c = cell[i]
+        order[fill[c]] = i
+        fill[c] += 1
+
+
+@numba.njit(parallel=True, cache=True)
+def gather_rows(src, order, n, dst):
+    """dst[k] = src[order[k]] for k < n (a gather: each row written once, no races)."""
+    for k in numba.prange(n):
+        dst[k] = src[order[k]]
+
+
+@numba.njit(parallel=True, cache=True)
+def build_neighbour_lists(pos, n, other, other_start, origin, inv_cell, dims, h2, index, count):
+    """For each of the n rows of ``pos``, the rows j of ``other`` (sorted by cell, cells given by
+    ``other_start``) with |x_i − x_j|² < h², in cell order. Returns the largest count: when it
+    exceeds the stride of ``index`` the lists are truncated and the caller must grow and rerun."""
+    stride = index.shape[1]
+    nx = dims[0]
+    ny = dims[1]
+    three_d = pos.shape[1] == 3
+    most = 0
+    for i in numba.prange(n):
+        ix, iy, iz = cell_coords(pos, i, origin, inv_cell, dims)
+        x_lo = max(ix - 1, 0)
+        x_hi = min(ix + 1, nx - 1)
+        z_lo = max(iz - 1, 0) if three_d else 0
+        z_hi = min(iz + 1, dims[2] - 1) if three_d else 0
+        k = 0
+        for zz in range(z_lo, z_hi + 1):
+            for yy in range(max(iy - 1, 0), min(iy + 1, ny - 1) + 1):
+                row = (zz * ny + yy) * nx
+                for j in range(other_start[row + x_lo], other_start[row + x_hi + 1]):
+                    _, _, _, r2 = separation(pos, i, other, j)
+                    if r2 < h2:
+                        if k < stride:
+                            index[i, k] = j
+                        k += 1
+        count[i] = min(k, stride)
+        most = max(most, k)
+    return most
+
+
+def grid_shape(lo, hi, h):
+    """(origin, dims) of a grid of cell h covering the box [lo, hi] padded by one cell."""
+    lo = np.asarray(lo, np.float64)
+    hi = np.asarray(hi, np.float64)
+    origin = np.zeros(3)
+    dims = np.ones(3, np.int64)
+    d = lo.shape[0]
+    origin[:d] = lo - h
+    dims[:d] = np.ceil((hi - lo) / h).astype(np.int64) + 2
+    return origin, dims

@@ -1,0 +1,149 @@
+"""SPH smoothing kernels of Müller, Charypar & Gross 2003, normalised in 2D and 3D.
+
+``h`` is the support radius: every kernel is zero for r ≥ h. One set of formulas serves both
+dimensions; only the constants differ (``constants(h, dim)``):
+
+================  ==============================  ==============================
+kernel            2D                               3D
+================  ==============================  ==============================
+poly6 W           4/(π h⁸) (h²−r²)³                315/(64 π h⁹) (h²−r²)³
+spiky W           10/(π h⁵) (h−r)³                 15/(π h⁶) (h−r)³
+spiky ∇W          −30/(π h⁵) (h−r)² r̂              −45/(π h⁶) (h−r)² r̂
+viscosity ∇²W     40/(π h⁵) (h−r)                  45/(π h⁶) (h−r)
+================  ==============================  ==============================
+
+The viscosity kernels. In 3D it is Müller's
+``W = 15/(2π h³) (−r³/(2h³) + r²/h² + h/(2r) − 1)``, whose Laplacian is ``45/(π h⁶)(h−r)``.
+In 2D the same polynomial (normalised by 10/(3π h²)) has Laplacian
+``10/(3π h²)(−9r/(2h³) + 4/h² + h/(2r³))``, not ``(h−r)``; the often-quoted 2D pair
+``40/(π h⁵)(h−r)`` is instead the Laplacian of the radial solution of ∇²W = K(h−r) with
+W(h) = W'(h) = 0:
+
+    W(r) = 40/(π h⁵) [ h (r²−h²)/4 − (r³−h³)/9 − (h³/6) ln(r/h) ]
+
+which integrates to 1 over the disc (∫₀ʰ 2π r W dr = π K h⁵/40). Flot's 2D viscosity kernel is
+this one (``viscosity_w_2d``); only its Laplacian is used in the simulation.
+
+Which kernel measures density. Müller et al. use poly6 for density and the spiky gradient for
+pressure. That pair is not consistent — the pressure force is then not the gradient of the
+fluid's internal energy — and measured here it pumps energy into confined water: in a closed box
+a small velocity perturbation grows until the water boils (kinetic energy ×2 every ~0.07 s),
+and artificial viscosity up to α = 0.1 does not hold a pool still. Using one kernel for both
+keeps the scheme conservative; poly6's own gradient vanishes at r → 0 and lets particles pair
+up under compression (seen in the dam break), the spiky gradient does not. So Flot measures
+density with the **spiky** kernel by default (``DENSITY_KERNELS["spiky"]``) and keeps Müller's
+poly6 density as an option (``"poly6"``) for comparison.
+
+The scalar functions are ``@njit(inline="always")`` so systems' loops compile them in place.
+"""
+import math
+from typing import NamedTuple
+
+import numba
+
+# fastmath without nnan/ninf: kernels may still see (and propagate) a NaN honestly.
+FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
+
+
+DENSITY_KERNELS = {"spiky": 0, "poly6": 1}   # name -> code passed to the density kernel
+
+
+class KernelConstants(NamedTuple):
+    poly6: float
+    spiky: float
+    spiky_grad: float
+    viscosity: float
+    viscosity_laplacian: float
+
+
+def constants(h: float, dim: int) -> KernelConstants:
+    """Normalisation constants of every kernel for support radius ``h`` in ``dim`` dimensions."""
+    if dim == 2:
+        return KernelConstants(4.0 / (math.pi * h ** 8), 10.0 / (math.pi * h ** 5),
+                               30.0 / (math.pi * h ** 5), 40.0 / (math.pi * h ** 5),
+                               40.0 / (math.pi * h ** 5))
+    if dim == 3:
+        return KernelConstants(315.0 / (64.0 * math.pi * h ** 9), 15.0 / (math.pi * h ** 6),
+                               45.0 / (math.pi * h ** 6), 15.0 / (2.0 * math.pi * h ** 3),
+                               45.0 / (math.pi * h ** 6))
+    raise ValueError(f"dim must be 2 or 3, got {dim!r}")
+
+
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def poly6_w(r2, h2, c):
+    """poly6 W from the squared distance r2 (h2 = h²)."""
+    if r2 >= h2:
+        return 0.0
+    t = h2 - r2
+    return c * t * t * t
+
+
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def density_w(code, r2, h, h2):
+    """Un-normalised density kernel: spiky (h − r)³ for code 0, poly6 (h² − r²)³ for code 1."""
+    if r2 >= h2:
+        return 0.0
+    if code == 0:
+        t = h - r2 ** 0.5
+    else:
+        t = h2 - r2
+    return t * t * t
+
+
+def density_constant(code: int, h: float, dim: int) -> float:
+    """Normalisation of ``density_w`` for ``code``."""
+    k = constants(h, dim)
+    return k.spiky if code == 0 else k.poly6
+
+
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def spiky_w(r, h, c):
+    if r >= h:
+        return 0.0
+    t = h - r
+    return c * t * t * t
+
+
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def spiky_grad_factor(r, h, c_grad):
+    """s such that the spiky gradient is ∇W(x) = s·x for a separation x of length r > 0."""
+    if r >= h:
+        return 0.0
+    t = h - r
+    return -c_grad * t * t / r
+
+
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def viscosity_laplacian(r, h, c_lap):
+    if r >= h:
+        return 0.0
+    return c_lap * (h - r)
+
+
+@numba.njit(fastmath=FASTMATH, cache=True)
+def viscosity_w_2d(r, h, c):
+    """The 2D viscosity kernel whose Laplacian is c (h − r) (see module docstring); r > 0."""
+    if r >= h:
+        return 0.0
+    return c * (h * (r * r - h * h) / 4.0 - (r * r * r - h * h * h) / 9.0
+                - h * h * h / 6.0 * math.log(r / h))
+
+
+@numba.njit(fastmath=FASTMATH, cache=True)
+def viscosity_w_3d(r, h, c):
+    """Müller's 3D viscosity kernel; r > 0."""
+    if r >= h:
+        return 0.0
+    return c * (-r * r * r / (2.0 * h * h * h) + r * r / (h * h) + h / (2.0 * r) - 1.0)
+
+
+@numba.njit(inline="always", cache=True)
+def separation(pos, i, other, j):
+    """x_i − x_j as three components (z = 0 in 2D) and its squared length, in plain IEEE
+    arithmetic (no fastmath) so that a neighbour test agrees with a numpy brute force exactly."""
+    dx = pos[i, 0] - other[j, 0]
+    dy = pos[i, 1] - other[j, 1]
+    dz = 0.0
+    if pos.shape[1] == 3:
+        dz = pos[i, 2] - other[j, 2]
+    return dx, dy, dz, dx * dx + dy * dy + dz * dz

@@ -1,0 +1,70 @@
+"""Built-in scenes: functions that return a ready ``Simulation``.
+
+``SCENES`` maps each name to its builder; ``build(name, **overrides)`` calls it. Every builder
+takes ``particles=N`` as an alternative to ``spacing``: the spacing is then chosen so that the
+scene's fluid holds about N particles. Any other keyword goes to ``Simulation``.
+"""
+import math
+
+from .simulation import Simulation
+
+
+def _spacing(spacing, particles, fluid_volume, dim):
+    if particles is None:
+        return spacing
+    if isinstance(particles, bool) or not isinstance(particles, int) or particles < 1:
+        raise ValueError(f"particles must be a positive int, got {particles!r}")
+    return (fluid_volume / particles) ** (1.0 / dim)
+
+
+def dam_break(column_width=1.0, column_height=2.0, tank_width=4.0, tank_height=3.0,
+              spacing=0.02, solver="wcsph", dim=2, column_depth=None, tank_depth=None,
+              particles=None, **options):
+    """A water column against the left wall of a tank, released at t = 0 (Koshizuka & Oka
+    1996 with the defaults: column 1 × 2 m, tank 4 × 3 m). In 3D the column spans the tank's
+    depth (0.64 m unless given). The column starts hydrostatic."""
+    if dim == 3:
+        tank_depth = 0.64 if tank_depth is None else tank_depth
+        column_depth = tank_depth if column_depth is None else column_depth
+    volume = column_width * column_height * (column_depth if dim == 3 else 1.0)
+    spacing = _spacing(spacing, particles, volume, dim)
+    domain = (tank_width, tank_height) + ((tank_depth,) if dim == 3 else ())
+    sim = Simulation(dim=dim, domain=domain, spacing=spacing, solver=solver, **options)
+    hi = (column_width, column_height) + ((column_depth,) if dim == 3 else ())
+    sim.add_block(lo=(0.0,) * dim, hi=hi, hydrostatic=True)
+    return sim
+
+
+def pool_at_rest(width=2.0, depth=1.0, tank_height=None, spacing=0.02, solver="wcsph", dim=2,
+                 tank_depth=None, particles=None, **options):
+    """A tank of still water ``depth`` deep, filled wall to wall and initialised hydrostatic
+    (p = ρ0 g depth), so it stays at rest. In 3D the tank is ``tank_depth`` (default: width/2)
+    deep along z."""
+    if dim == 3:
+        tank_depth = width / 2.0 if tank_depth is None else tank_depth
+    tank_height = 1.5 * depth if tank_height is None else tank_height
+    volume = width * depth * (tank_depth if dim == 3 else 1.0)
+    spacing = _spacing(spacing, particles, volume, dim)
+    # the tank's width is a whole number of spacings so the lattice meets both walls
+    cells = max(round(width / spacing), 2)
+    width = cells * spacing
+    if dim == 3:
+        tank_depth = max(round(tank_depth / spacing), 2) * spacing
+    domain = (width, tank_height) + ((tank_depth,) if dim == 3 else ())
+    sim = Simulation(dim=dim, domain=domain, spacing=spacing, solver=solver, **options)
+    sim.add_block(lo=(0.0,) * dim, hi=(width, depth) + ((tank_depth,) if dim == 3 else ()),
+                  hydrostatic=True)
+    return sim
+
+
+SCENES = {
+    "dam_break": dam_break,
+    "pool_at_rest": pool_at_rest,
+}
+
+
+def build(name, **overrides) -> Simulation:
+    """The scene ``name`` (a key of SCENES) built with ``overrides``."""
+    if name not in SCENES:
+        raise ValueError(f"unknown scene {name!r}; known: {sorted(SCENES)}")
+    return SCENES[name](**overrides)

@@ -1,0 +1,120 @@
+"""The schedule: what one substep runs, in order, and how a frame is cut into substeps.
+
+One tick, read top to bottom::
+
+    FluidProcessor.process(frame_dt)          # once per game frame (esper.process or sim.step)
+      for each substep (CFL-sized, see below):
+        for name in SUBSTEP (the solver's pressure systems in place of PRESSURE):
+          REGISTRY[name].process(dt)          # systems/<name>.py → its @njit kernel
+
+A system whose components no entity has is skipped, so a scene pays nothing for what it lacks.
+
+Frame → substeps. Each substep's dt is ``λ h / (c + |v|max)`` (λ = ``StepControl.cfl``, h the
+kernel support, c the solver's sound speed — 0 for incompressible solvers — and |v|max the
+largest speed after the previous substep), shortened so that the frame ends exactly on time.
+At most ``StepControl.max_substeps`` substeps run per frame: a frame that would need more is
+simulated in slow motion — its last substeps are not run, ``time`` advances only by what was
+integrated, and ``last_step.slow_motion`` says so. A hitch never means a bigger dt.
+"""
+import time
+from typing import NamedTuple
+
+import esper
+
+from systems import REGISTRY
+from systems.integrate import max_speed
+
+from .components import WCSPH, Fluid, Kernel, StepControl, Velocity
+
+PRESSURE = "<pressure>"
+
+SUBSTEP = (
+    "neighbour_grid",    # sort by cell, reorder, neighbour lists
+    "density",           # summation density, walls included
+    PRESSURE,            # the solver's pressure systems (SOLVERS below)
+    "viscosity_force",   # explicit viscosity (bodies with a Viscosity component)
+    "integrate",         # symplectic Euler + gravity
+    "collision",         # walls: nobody leaves the box
+)
+
+# solver name -> the systems that take PRESSURE's place in SUBSTEP
+SOLVERS = {
+    "wcsph": ("pressure_force",),
+}
+
+
+class StepInfo(NamedTuple):
+    """What one ``step(frame_dt)`` did."""
+    frame_dt: float        # the time asked for
+    simulated: float       # the time integrated (< frame_dt only in slow motion)
+    substeps: int
+    slow_motion: bool
+
+
+class FluidProcessor(esper.Processor):
+    """The fluid's one entry in an esper world: runs the schedule's systems for each substep.
+
+    Registered once per world (by ``Simulation`` in its own world, or by ``engine.embed`` in a
+    game's), so that one ``esper.process(frame_dt)`` per frame runs the game's processors once
+    and the fluid's substeps inside this one. ``frame_dt`` is the first positional argument of
+    ``esper.process``; without one the processor uses its ``frame_dt`` attribute.
+    """
+
+    def __init__(self, solver: str, frame_dt: float = 1.0 / 60.0):
+        self.solver = solver
+        self.frame_dt = frame_dt
+        self.systems = [REGISTRY[name]() for name in substep_names(solver)]
+        self.time = 0.0
+        self.timings: dict[str, float] = {}
+        self.last_step = StepInfo(0.0, 0.0, 0, False)
+
+    def process(self, frame_dt=None, *args, **kwargs):
+        if not isinstance(frame_dt, (int, float)) or isinstance(frame_dt, bool):
+            frame_dt = self.frame_dt
+        active = [s for s in self.systems if esper.get_components(*s.requires)]
+        bodies = esper.get_components(Fluid, Kernel, StepControl, Velocity)
+        for _, (fluid, _, control, vel) in bodies:
+            control.max_speed = max_speed(vel.data, fluid.count)
+        totals = {s.name: 0.0 for s in active}
+        remaining = float(frame_dt)
+        simulated = 0.0
+        substeps = 0
+        cap = min((c.max_substeps for _, (_, _, c, _) in bodies), default=1)
+        while remaining > 0.0 and substeps < cap:
+            dt_max = substep_limit(bodies)
+            if remaining <= dt_max:
+                dt = remaining
+            elif remaining <= 2.0 * dt_max:
+                dt = 0.5 * remaining      # two equal steps rather than one full and one sliver
+            else:
+                dt = dt_max
+            for system in active:
+                t0 = time.perf_counter()
+                system.process(dt)
+                totals[system.name] += time.perf_counter() - t0
+            remaining = 0.0 if dt == remaining else remaining - dt
+            simulated += dt
+            substeps += 1
+        self.time += simulated
+        self.timings = {name: 1e3 * s for name, s in totals.items()}
+        self.last_step = StepInfo(float(frame_dt), simulated, substeps, remaining > 0.0)
+        return self.last_step
+
+
+def substep_names(solver: str) -> list[str]:
+    """The systems of one substep for ``solver``, in order."""
+    names = []
+    for name in SUBSTEP:
+        names.extend(SOLVERS[solver] if name == PRESSURE else (name,))
+    return names
+
+
+def substep_limit(bodies) -> float:
+    """Largest stable dt over all fluid bodies: λ h / (c + |v|max)."""
+    limit = float("inf")
+    for ent, (_, kernel, control, _) in bodies:
+        eos = esper.try_component(ent, WCSPH)
+        signal = (eos.sound_speed if eos is not None else 0.0) + control.max_speed
+        if signal > 0.0:
+            limit = min(limit, control.cfl * kernel.h / signal)
+    return limit

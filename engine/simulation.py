@@ -1,0 +1,361 @@
+"""Simulation: one body of fluid in a box, in an esper world of its own.
+
+The fluid is one esper entity whose components (engine.components) hold all particle data;
+``step`` runs the schedule (engine.schedule) in that world and switches back to the caller's
+world afterwards. ``embed`` moves the fluid into the caller's world instead, so a game drives
+it with its own ``esper.process``.
+"""
+import itertools
+import math
+
+import esper
+import numpy as np
+
+from . import checks
+from .boundary import wall_particles
+from .lattice import lattice_kernel_sum, spiky_gradient_normalisation
+from .components import (WCSPH, Acceleration, BoundaryNeighbours, BoundaryParticles, CellGrid,
+                         Density, Domain, Fluid, FluidNeighbours, Gravity, Kernel, Mass,
+                         Material, ParticleArray, ParticleId, Position, Pressure, StepControl,
+                         Velocity, Viscosity, Walls)
+from .grid import grid_shape, sort_by_cell
+from .kernels import DENSITY_KERNELS, constants, density_constant
+from .materials import material as resolve_material
+from .schedule import SOLVERS, FluidProcessor, StepInfo
+
+STANDARD_GRAVITY = 9.81
+STATE_EQUATIONS = {"linear": 1.0, "tait": 7.0}
+_world_ids = itertools.count()
+
+
+class Simulation:
+    """A box of SPH fluid (SI units: m, s, kg/m³, Pa·s).
+
+    Parameters
+    ----------
+    dim : 2 or 3.
+    domain : box size per axis (metres), from the origin. Axis 1 (y) is up.
+    spacing : particle spacing of blocks (m). The kernel support h defaults to 2 × spacing.
+    solver : pressure solver, a key of ``engine.schedule.SOLVERS`` ("wcsph").
+    material : the body's fluid, a name of ``engine.materials.MATERIALS`` or a FluidMaterial.
+    gravity : vector (m/s²); default 9.81 down axis 1.
+    cfl : λ in dt ≤ λ h / (c + |v|max), with h the support radius. 0.15 by default; WCSPH is
+        stable to about 0.2.
+    max_substeps : cap on substeps per frame (500 by default: a 1/60 s frame at h = 0.02 m
+        needs about 350 WCSPH substeps). Frames that need more run in slow motion.
+    state_equation : "linear" (p = c²(ρ − ρ0)) or "tait" (γ = 7).
+    sound_speed : WCSPH sound speed c (m/s). Default: 10·√(2 g H) with H the height of the
+        highest fluid above the floor (Monaghan's c ≥ 10 v_max for the fastest a fall from H
+        can produce, so density errors stay near 1 %), updated as blocks are added; a
+        material's fixed stiffness k gives c = √k instead.
+    artificial_viscosity : Monaghan's α for WCSPH (default 0.02) — damps acoustic jitter.
+    restitution, friction : wall collision response (see systems.collision).
+    density_kernel : "spiky" (default, consistent with the spiky pressure gradient) or "poly6"
+        (Müller et al. 2003's choice; measured unstable in confined water, see engine.kernels).
+    capacity : particle rows to reserve up front (they grow as needed anyway).
+    """
+
+    def __init__(self, dim=2, domain=(4.0, 3.0), spacing=0.02, solver="wcsph", *, h=None,
+                 material="water", gravity=None, cfl=0.15, max_substeps=500,
+                 state_equation="linear", sound_speed=None, artificial_viscosity=0.02,
+                 restitution=0.0, friction=0.0, density_kernel="spiky", capacity=0):
+        if dim not in (2, 3) or isinstance(dim, bool):
+            raise ValueError(f"dim must be 2 or 3, got {dim!r}")
+        box = checks.vector("domain", domain, dim)
+        if np.any(box <= 0):
+            raise ValueError(f"domain sizes must be > 0 m, got {box.tolist()}")
+        spacing = checks.number("spacing", spacing, positive=True)
+        h = 2.0 * spacing if h is None else checks.number("h", h, positive=True)
+        if h < spacing:
+            raise ValueError(f"h ({h} m) must be at least the spacing ({spacing} m)")
+        if np.any(box < 2.0 * spacing):
+            raise ValueError(f"domain {box.tolist()} is smaller than two spacings ({spacing} m)")
+        checks.choice("solver", solver, SOLVERS)
+        body = resolve_material(material)
+        g = np.zeros(dim)
+        g[1] = -STANDARD_GRAVITY
+        if gravity is not None:
+            g = checks.vector("gravity", gravity, dim)
+        cfl = checks.number("cfl", cfl, positive=True, maximum=1.0)
+        max_substeps = checks.integer("max_substeps", max_substeps, minimum=1)
+        checks.choice("state_equation", state_equation, STATE_EQUATIONS)
+        if sound_speed is not None:
+            sound_speed = checks.number("sound_speed", sound_speed, positive=True)
+        alpha = checks.number("artificial_viscosity", artificial_viscosity, non_negative=True)
+        restitution = checks.number("restitution", restitution, non_negative=True, maximum=1.0)
+        friction = checks.number("friction", friction, non_negative=True)
+        capacity = checks.integer("capacity", capacity, minimum=0)
+        density_code = DENSITY_KERNELS[checks.choice("density_kernel", density_kernel, DENSITY_KERNELS)]
+
+        self.dim = dim
+        self.spacing = spacing
+        self.h = h
+        self.solver = solver
+        self._world = f"flot-{next(_world_ids)}"
+        self._processor = FluidProcessor(solver)
+
+        k = constants(h, dim)
+        gamma = spiky_gradient_normalisation(spacing, h, dim, density_code)
+        self._kernel = Kernel(h, spacing, density_code, density_constant(density_code, h, dim),
+                              k.spiky_grad / gamma, k.viscosity_laplacian, gamma)
+        self._material = body
+        self._fluid = Fluid(dim=dim)
+        self._domain = Domain(np.zeros(dim), box)
+        self._gravity = Gravity(g)
+        self._control = StepControl(cfl=cfl, max_substeps=max_substeps)
+        self._rest_mass = body.rest_density / lattice_kernel_sum(spacing, h, dim, density_code)
+        self._arrays = dict(
+            position=Position(np.zeros((0, dim))), velocity=Velocity(np.zeros((0, dim))),
+            mass=Mass(np.zeros(0)), ids=ParticleId(np.zeros(0, np.int64)),
+            density=Density(np.zeros(0)), pressure=Pressure(np.zeros(0)),
+            acceleration=Acceleration(np.zeros((0, dim))))
+        origin, dims = grid_shape(self._domain.lo, self._domain.hi, h)
+        cells = int(np.prod(dims))
+        self._grid = CellGrid(origin, 1.0 / h, dims, np.zeros(cells + 1, np.int64),
+                              np.zeros(cells, np.int64), np.zeros(0, np.int64),
+                              np.zeros(0, np.int64))
+        stride = int(1.5 * (math.pi * (h / spacing) ** 2 if dim == 2
+                            else 4.0 / 3.0 * math.pi * (h / spacing) ** 3)) + 8
+        self._neighbours = FluidNeighbours(np.zeros((0, stride), np.int32), np.zeros(0, np.int32))
+        self._boundary_neighbours = BoundaryNeighbours(np.zeros((0, stride), np.int32),
+                                                       np.zeros(0, np.int32))
+        self._boundary = self._make_boundary()
+        components = [self._fluid, self._kernel, Material(body.name, body.rest_density),
+                      self._domain, Walls(restitution, friction), self._gravity, self._control,
+                      self._grid, self._neighbours, self._boundary, self._boundary_neighbours,
+                      *self._arrays.values()]
+        if body.viscosity > 0:
+            components.append(Viscosity(body.viscosity))
+        if solver == "wcsph":
+            self._eos = WCSPH(sound_speed or 1.0, STATE_EQUATIONS[state_equation], alpha,
+                              auto_sound_speed=sound_speed is None and body.stiffness is None)
+            if body.stiffness is not None:
+                self._eos.sound_speed = math.sqrt(body.stiffness)
+            components.append(self._eos)
+        with self._in_world():
+            self._entity = esper.create_entity(*components)
+            esper.add_processor(self._processor)
+        self._update_sound_speed()
+        if capacity:
+            self._reserve(capacity)
+
+    # --- building ------------------------------------------------------------------------
+    def add_block(self, lo, hi, material=None, velocity=None, hydrostatic=False):
+        """Fill the box [lo, hi] with a cell-centred lattice of particles; returns their count.
+
+        A block partly outside the domain is clipped to it; one wholly outside (or empty after
+        clipping) raises. ``hydrostatic=True`` compresses the rows with depth below the block's
+        top as the state equation needs to hold p = ρ0·g·depth, so a pool starts at rest
+        instead of settling with a pressure wave.
+        """
+        lo = checks.vector("lo", lo, self.dim)
+        hi = checks.vector("hi", hi, self.dim)
+        if np.any(hi <= lo):
+            raise ValueError(f"block hi {hi.tolist()} must exceed lo {lo.tolist()} on every axis")
+        self._check_material(material)
+        vel = np.zeros(self.dim) if velocity is None else checks.vector("velocity", velocity, self.dim)
+        clipped_lo = np.maximum(lo, self._domain.lo)
+        clipped_hi = np.minimum(hi, self._domain.hi)
+        if np.any(clipped_hi <= clipped_lo):
+            raise ValueError(f"block [{lo.tolist()}, {hi.tolist()}] lies outside the domain "
+                             f"[{self._domain.lo.tolist()}, {self._domain.hi.tolist()}]")
+        s = self.spacing
+        axes = [clipped_lo[d] + (np.arange(int(math.floor((clipped_hi[d] - clipped_lo[d]) / s + 1e-9))) + 0.5) * s
+                for d in range(self.dim)]
+        if any(len(a) == 0 for a in axes):
+            raise ValueError(f"block [{lo.tolist()}, {hi.tolist()}] is thinner than one spacing ({s} m)")
+        grids = np.meshgrid(*axes, indexing="ij")
+        points = np.stack([g.ravel() for g in grids], axis=1)
+        if hydrostatic:
+            points[:, 1] = self._hydrostatic_heights(points[:, 1], clipped_hi[1])
+        return self._append(points, np.broadcast_to(vel, points.shape))
+
+    def add_particles(self, positions, velocities=None, material=None):
+        """Add particles at given positions (N, dim), optional velocities; returns N.
+        Every position must lie inside the domain."""
+        pos = checks.rows("positions", positions, self.dim)
+        vel = (np.zeros_like(pos) if velocities is None
+               else checks.rows("velocities", velocities, self.dim, count=len(pos)))
+        self._check_material(material)
+        outside = np.any((pos < self._domain.lo) | (pos > self._domain.hi), axis=1)
+        if np.any(outside):
+            k = int(np.argmax(outside))
+            raise ValueError(f"positions: {int(outside.sum())} particle(s) outside the domain "
+                             f"[{self._domain.lo.tolist()}, {self._domain.hi.tolist()}], "
+                             f"first row {k} at {pos[k].tolist()}")
+        return self._append(pos, vel)
+
+    # --- running -------------------------------------------------------------------------
+    def step(self, frame_dt=1.0 / 60.0) -> StepInfo:
+        """Advance one frame of ``frame_dt`` seconds in CFL-limited substeps (see
+        engine.schedule); returns what was done. ``time`` grows by ``info.simulated``."""
+        frame_dt = checks.number("frame_dt", frame_dt, positive=True)
+        with self._in_world():
+            return self._processor.process(frame_dt)
+
+    def close(self):
+        """Delete this simulation's esper world (it is unusable afterwards)."""
+        if self._world in esper.list_worlds() and esper.current_world != self._world:
+            esper.delete_world(self._world)
+
+    # --- reading -------------------------------------------------------------------------
+    time = property(lambda self: self._processor.time, doc="Simulated seconds so far.")
+    timings = property(lambda self: dict(self._processor.timings),
+                       doc="{system name: ms spent in it during the last step()}.")
+    last_step = property(lambda self: self._processor.last_step, doc="StepInfo of the last step().")
+    count = property(lambda self: self._fluid.count, doc="Number of particles.")
+    positions = property(lambda self: self._rows("position"), doc="(N, dim) m, a copy.")
+    velocities = property(lambda self: self._rows("velocity"), doc="(N, dim) m/s, a copy.")
+    densities = property(lambda self: self._rows("density"), doc="(N,) kg/m³, a copy.")
+    pressures = property(lambda self: self._rows("pressure"), doc="(N,) Pa, a copy.")
+    masses = property(lambda self: self._rows("mass"), doc="(N,) kg, a copy.")
+    ids = property(lambda self: self._rows("ids"), doc="(N,) stable particle ids, a copy.")
+    domain = property(lambda self: (self._domain.lo.copy(), self._domain.hi.copy()))
+    gravity = property(lambda self: self._gravity.vector.copy())
+    rest_density = property(lambda self: self._material.rest_density)
+    material = property(lambda self: self._material)
+    sound_speed = property(lambda self: self._eos.sound_speed if self.solver == "wcsph" else 0.0)
+    processor = property(lambda self: self._processor, doc="The esper entry processor.")
+
+    @property
+    def components(self):
+        """The fluid entity's components (for systems and tools that work on them directly)."""
+        with self._in_world():
+            return esper.components_for_entity(self._entity)
+
+    def __repr__(self):
+        return (f"Simulation(dim={self.dim}, particles={self.count}, solver={self.solver!r}, "
+                f"h={self.h:g} m, time={self.time:.4f} s)")
+
+    # --- internals -----------------------------------------------------------------------
+    def _rows(self, key):
+        return self._arrays[key].data[: self._fluid.count].copy()
+
+    def _in_world(self):
+        return _WorldSwitch(self._world)
+
+    def _check_material(self, material):
+        if material is None:
+            return
+        m = resolve_material(material)
+        if m != self._material:
+            raise ValueError(f"material {m.name!r} differs from this simulation's "
+                             f"{self._material.name!r}: one material per Simulation")
+
+    def _append(self, points, velocities):
+        n0 = self._fluid.count
+        k = len(points)
+        self._reserve(n0 + k)
+        a = self._arrays
+        a["position"].data[n0:n0 + k] = points
+        a["velocity"].data[n0:n0 + k] = velocities
+        a["mass"].data[n0:n0 + k] = self._rest_mass
+        a["ids"].data[n0:n0 + k] = np.arange(self._fluid.next_id, self._fluid.next_id + k)
+        for key in ("density", "pressure"):
+            a[key].data[n0:n0 + k] = 0.0
+        a["acceleration"].data[n0:n0 + k] = 0.0
+        self._fluid.count += k
+        self._fluid.next_id += k
+        self._update_sound_speed()
+        return k
+
+    def _reserve(self, needed):
+        """Grow every per-particle array to hold ``needed`` rows (same objects, same dtypes)."""
+        cap = self._fluid.capacity
+        if needed <= cap:
+            return
+        new_cap = max(needed, 2 * cap, 256)
+        with self._in_world():
+            comps = esper.components_for_entity(self._entity)
+        for comp in comps:
+            if isinstance(comp, ParticleArray):
+                grown = np.zeros((new_cap,) + comp.data.shape[1:], comp.data.dtype)
+                grown[:cap] = comp.data[:cap]
+                comp.data = grown
+        g = self._grid
+        g.order = np.zeros(new_cap, np.int64)
+        g.scratch_cell = np.zeros(new_cap, np.int64)
+        g.spares.clear()
+        for nbrs in (self._neighbours, self._boundary_neighbours):
+            nbrs.index = np.zeros((new_cap, nbrs.index.shape[1]), np.int32)
+            nbrs.count = np.zeros(new_cap, np.int32)
+        self._fluid.capacity = new_cap
+
+    def _make_boundary(self):
+        pos, vol = wall_particles(self._domain.lo, self._domain.hi, self.spacing, self.h,
+                                  self._kernel.density_code)
+        g = self._grid
+        start = np.zeros_like(g.start)
+        order = np.zeros(len(pos), np.int64)
+        sort_by_cell(pos, len(pos), g.origin, g.inv_cell, g.dims, start,
+                     np.zeros_like(g.fill), np.zeros(len(pos), np.int64), order)
+        return BoundaryParticles(np.ascontiguousarray(pos[order]), vol[order].copy(), start)
+
+    def _fluid_height(self):
+        n = self._fluid.count
+        if n == 0:
+            return float(self._domain.hi[1] - self._domain.lo[1])
+        return float(self._arrays["position"].data[:n, 1].max() - self._domain.lo[1]) + 0.5 * self.spacing
+
+    def _update_sound_speed(self):
+        """c = 10·√(2 g H) for the current fluid height H (unless c was fixed)."""
+        if self.solver != "wcsph" or not self._eos.auto_sound_speed:
+            return
+        self._eos.sound_speed = self._auto_sound_speed(self._fluid_height())
+
+    def _auto_sound_speed(self, height):
+        g = float(np.linalg.norm(self._gravity.vector)) or STANDARD_GRAVITY
+        return 10.0 * math.sqrt(2.0 * g * height)
+
+    def _hydrostatic_heights(self, y, top):
+        """Heights of lattice rows compressed as the state equation needs for p = ρ0 g d:
+        to first order ρ/ρ0 = 1 + g d / c² for both state equations, so a row at uncompressed
+        depth D sits at depth D − g D² / (2 c²)."""
+        if self.solver != "wcsph":
+            return y
+        g = abs(float(self._gravity.vector[1]))
+        c = self._eos.sound_speed
+        if self._eos.auto_sound_speed:   # c as it will be once this block is in
+            c = self._auto_sound_speed(max(self._fluid_height(), float(top - self._domain.lo[1])))
+        c2 = c * c
+        depth = top - y
+        return top - (depth - g * depth * depth / (2.0 * c2))
+
+
+class _WorldSwitch:
+    """Context manager: make ``world`` current, restore the caller's world afterwards."""
+
+    def __init__(self, world):
+        self.world = world
+
+    def __enter__(self):
+        self.previous = esper.current_world
+        if self.previous != self.world:
+            esper.switch_world(self.world)
+
+    def __exit__(self, *exc):
+        if esper.current_world != self.previous:
+            esper.switch_world(self.previous)
+
+
+def embed(sim: Simulation, priority: int = 0) -> FluidProcessor:
+    """Move ``sim``'s fluid into the caller's current esper world, driven by one entry
+    processor registered there at ``priority``; returns that processor.
+
+    Afterwards one ``esper.process(frame_dt)`` per game frame runs the game's processors once
+    and the fluid's substeps inside its entry processor; ``sim``'s accessors keep working and
+    ``sim.step`` still advances it (in that world)."""
+    if not isinstance(sim, Simulation):
+        raise TypeError(f"embed takes a Simulation, got {type(sim).__name__}")
+    priority = checks.integer("priority", priority)
+    target = esper.current_world
+    if target == sim._world:
+        raise ValueError(f"the simulation already lives in the current world {target!r}")
+    comps = sim.components
+    old = sim._world
+    entity = esper.create_entity(*comps)
+    esper.add_processor(sim._processor, priority)
+    sim._world, sim._entity = target, entity
+    if old in esper.list_worlds():
+        esper.delete_world(old)
+    return sim._processor

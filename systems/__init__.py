@@ -1,0 +1,28 @@
+"""The registration point: every system, by the snake_case name the schedule and
+``sim.timings`` use. Adding a system is one file in this folder plus one line here (and its
+name in ``engine.schedule.SUBSTEP`` where it runs).
+
+Each system is an ``esper.Processor`` with a ``name`` and the tuple of components it
+``requires``; it runs only over entities that have them all, and the schedule skips it
+entirely when no entity does.
+"""
+import engine.runtime  # noqa: F401  (sets the OpenMP environment before numba loads)
+
+from .collision import Collision
+from .density import Density
+from .integrate import Integrate
+from .neighbour_grid import NeighbourGrid
+from .pressure_force import PressureForce
+from .viscosity_force import ViscosityForce
+
+REGISTRY = {cls.name: cls for cls in (
+    NeighbourGrid,
+    Density,
+    PressureForce,
+    ViscosityForce,
+    Integrate,
+    Collision,
+)}
+
+__all__ = ["REGISTRY", "NeighbourGrid", "Density", "PressureForce", "ViscosityForce",
+           "Integrate", "Collision"]

@@ -1,0 +1,45 @@
+"""Density: ρᵢ = Σⱼ mⱼ W(rᵢⱼ) + ρ0 Σ_b V_b W(rᵢ_b), with the body's density kernel (spiky by
+default, poly6 optional: see engine.kernels).
+
+The second sum is the walls' contribution (Akinci et al. 2012, "Versatile rigid-fluid coupling
+for incompressible SPH", eq. 5): boundary particles of volume V_b count as fluid at the body's
+rest density, so a still pool is not under-dense at its floor and walls.
+"""
+import esper
+import numba
+
+from engine import components as c
+from engine.kernels import FASTMATH, density_w, separation
+
+
+class Density(esper.Processor):
+    """Summation density of every fluid particle (the component it fills is ``c.Density``)."""
+    name = "density"
+    requires = (c.Fluid, c.Position, c.Mass, c.Density, c.Kernel, c.Material, c.FluidNeighbours,
+                c.BoundaryParticles, c.BoundaryNeighbours)
+
+    def process(self, dt):
+        for _, (fluid, pos, mass, rho, kernel, material, nbrs, boundary, bnbrs) in \
+                esper.get_components(*self.requires):
+            compute_density(pos.data, mass.data, fluid.count, nbrs.index, nbrs.count,
+                            boundary.position, boundary.volume, bnbrs.index, bnbrs.count,
+                            kernel.density_code, kernel.h, kernel.density_constant,
+                            material.rest_density, rho.data)
+
+
+@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+def compute_density(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, code, h,
+                    c_density, rest_density, rho):
+    h2 = h * h
+    for i in numba.prange(n):
+        fluid = 0.0
+        for k in range(count[i]):
+            j = index[i, k]
+            _, _, _, r2 = separation(pos, i, pos, j)
+            fluid += mass[j] * density_w(code, r2, h, h2)
+        wall = 0.0
+        for k in range(b_count[i]):
+            b = b_index[i, k]
+            _, _, _, r2 = separation(pos, i, b_pos, b)
+            wall += b_volume[b] * density_w(code, r2, h, h2)
+        rho[i] = c_density * (fluid + rest_density * wall)

@@ -1,0 +1,52 @@
+"""Integrate: symplectic Euler, v ← v + dt (a + g), then x ← x + dt v.
+
+Gravity is applied here rather than by a system of its own: it is uniform, so adding it in the
+kick costs nothing, where a separate GravityForce pass would cost a parallel region and a sweep
+over the accelerations each substep. Integrate also clears the accelerations it consumed (the
+force systems of the next substep add into them) and reports the largest speed, which sets the
+next substep's CFL time step.
+"""
+import esper
+import numba
+
+from engine.components import Acceleration, Fluid, Gravity, Position, StepControl, Velocity
+from engine.kernels import FASTMATH
+
+
+class Integrate(esper.Processor):
+    name = "integrate"
+    requires = (Fluid, Position, Velocity, Acceleration, Gravity, StepControl)
+
+    def process(self, dt):
+        for _, (fluid, pos, vel, acc, gravity, control) in esper.get_components(*self.requires):
+            control.max_speed = symplectic_euler(pos.data, vel.data, acc.data, fluid.count,
+                                                 gravity.vector, dt)
+
+
+@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+def symplectic_euler(pos, vel, acc, n, gravity, dt):
+    dim = pos.shape[1]
+    fastest2 = 0.0
+    for i in numba.prange(n):
+        v2 = 0.0
+        for d in range(dim):
+            v = vel[i, d] + dt * (acc[i, d] + gravity[d])
+            vel[i, d] = v
+            pos[i, d] += dt * v
+            acc[i, d] = 0.0
+            v2 += v * v
+        fastest2 = max(fastest2, v2)
+    return fastest2 ** 0.5
+
+
+@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+def max_speed(vel, n):
+    """Largest |v| over rows 0..n-1 (a max: exact whatever the thread count)."""
+    dim = vel.shape[1]
+    fastest2 = 0.0
+    for i in numba.prange(n):
+        v2 = 0.0
+        for d in range(dim):
+            v2 += vel[i, d] * vel[i, d]
+        fastest2 = max(fastest2, v2)
+    return fastest2 ** 0.5

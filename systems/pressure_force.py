@@ -1,0 +1,103 @@
+"""PressureForce: the WCSPH solver's state equation and symmetric pressure acceleration.
+
+    pᵢ = max(k (ρᵢ − ρ0), 0),  k = c²          (or Tait, γ = 7: B((ρ/ρ0)^γ − 1), B = ρ0 c²/γ)
+    aᵢ = −Σⱼ mⱼ (pᵢ/ρᵢ² + pⱼ/ρⱼ² + Πᵢⱼ) ∇W(xᵢⱼ)  −  Σ_b ρ0 V_b pᵢ/ρᵢ² ∇W(xᵢ_b)
+
+The fluid sum is the symmetric form (Monaghan 1992), so each pair's forces are equal and
+opposite: momentum is conserved. Πᵢⱼ is Monaghan's artificial viscosity (α, off at α = 0).
+The wall term is Akinci et al. 2012's (eq. 10): the gradient of the walls' share of ρᵢ times
+pᵢ/ρᵢ², the force that conserves energy. (Mirroring pᵢ into the symmetric formula instead
+doubles it; measured here, that pumps energy into a resting pool until it boils.) Negative pressure is clamped to 0, so a free surface does not pull
+particles into clumps (tensile instability). Kernel gradient: spiky (engine.kernels).
+"""
+import esper
+import numba
+
+from engine.components import (Acceleration, BoundaryNeighbours, BoundaryParticles, Density,
+                               Fluid, FluidNeighbours, Kernel, Mass, Material, Position,
+                               Pressure, Velocity, WCSPH)
+from engine.kernels import FASTMATH, separation, spiky_grad_factor
+
+
+class PressureForce(esper.Processor):
+    name = "pressure_force"
+    requires = (Fluid, WCSPH, Position, Velocity, Mass, Density, Pressure, Acceleration, Kernel,
+                Material, FluidNeighbours, BoundaryParticles, BoundaryNeighbours)
+
+    def process(self, dt):
+        for _, (fluid, eos, pos, vel, mass, rho, p, acc, kernel, material, nbrs, boundary,
+                bnbrs) in esper.get_components(*self.requires):
+            wcsph_pressure_force(pos.data, vel.data, mass.data, rho.data, fluid.count,
+                                 nbrs.index, nbrs.count, boundary.position, boundary.volume,
+                                 bnbrs.index, bnbrs.count, kernel.h, kernel.spiky_grad,
+                                 material.rest_density, eos.sound_speed, eos.gamma,
+                                 eos.artificial_viscosity, p.data, acc.data)
+
+
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def state_equation(rho, rest_density, sound_speed, gamma):
+    """Clamped pressure; gamma == 1 is the linear p = c² (ρ − ρ0)."""
+    if gamma == 1.0:
+        p = sound_speed * sound_speed * (rho - rest_density)
+    else:
+        p = rest_density * sound_speed * sound_speed / gamma * ((rho / rest_density) ** gamma - 1.0)
+    return max(p, 0.0)
+
+
+@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+def wcsph_pressure_force(pos, vel, mass, rho, n, index, count, b_pos, b_volume, b_index,
+                         b_count, h, c_grad, rest_density, sound_speed, gamma, alpha,
+                         pressure, acc):
+    for i in numba.prange(n):
+        pressure[i] = state_equation(rho[i], rest_density, sound_speed, gamma)
+    three_d = pos.shape[1] == 3
+    h_smooth = 0.5 * h                       # Monaghan's h is half the support
+    eps2 = 0.01 * h_smooth * h_smooth
+    r_min = 1e-6 * h
+    for i in numba.prange(n):
+        p_over_rho2 = pressure[i] / (rho[i] * rho[i])
+        ax = 0.0
+        ay = 0.0
+        az = 0.0
+        for k in range(count[i]):
+            j = index[i, k]
+            if j == i:
+                continue
+            dx, dy, dz, r2 = separation(pos, i, pos, j)
+            if r2 < r_min * r_min:
+                # coincident particles: push apart along x, oppositely for the two of a pair
+                dx = r_min if i > j else -r_min
+                dy = 0.0
+                dz = 0.0
+                r2 = r_min * r_min
+            r = r2 ** 0.5
+            g = spiky_grad_factor(r, h, c_grad)
+            s = p_over_rho2 + pressure[j] / (rho[j] * rho[j])
+            if alpha > 0.0:
+                vr = (vel[i, 0] - vel[j, 0]) * dx + (vel[i, 1] - vel[j, 1]) * dy
+                if three_d:
+                    vr += (vel[i, 2] - vel[j, 2]) * dz
+                if vr < 0.0:
+                    mu = h_smooth * vr / (r2 + eps2)
+                    s += -alpha * sound_speed * mu / (0.5 * (rho[i] + rho[j]))
+            f = -mass[j] * s * g
+            ax += f * dx
+            ay += f * dy
+            az += f * dz
+        wall = 0.0
+        bx = 0.0
+        by = 0.0
+        bz = 0.0
+        for k in range(b_count[i]):
+            b = b_index[i, k]
+            dx, dy, dz, r2 = separation(pos, i, b_pos, b)
+            r = max(r2 ** 0.5, r_min)
+            g = b_volume[b] * spiky_grad_factor(r, h, c_grad)
+            bx += g * dx
+            by += g * dy
+            bz += g * dz
+        wall = -rest_density * p_over_rho2
+        acc[i, 0] += ax + wall * bx
+        acc[i, 1] += ay + wall * by
+        if three_d:
+            acc[i, 2] += az + wall * bz

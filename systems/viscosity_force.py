@@ -1,0 +1,47 @@
+"""ViscosityForce: explicit viscosity, aᵢ += (μ/ρᵢ) Σⱼ mⱼ (vⱼ − vᵢ)/ρⱼ ∇²W(rᵢⱼ).
+
+The pair terms are equal and opposite (mᵢ mⱼ/(ρᵢ ρⱼ) is symmetric), so momentum is conserved.
+∇²W is the viscosity-kernel Laplacian of engine.kernels (2D and 3D). Runs only on bodies that
+have a Viscosity component.
+"""
+import esper
+import numba
+
+from engine.components import (Acceleration, Density, Fluid, FluidNeighbours, Kernel, Mass,
+                               Position, Velocity, Viscosity)
+from engine.kernels import FASTMATH, separation, viscosity_laplacian
+
+
+class ViscosityForce(esper.Processor):
+    name = "viscosity_force"
+    requires = (Fluid, Viscosity, Position, Velocity, Mass, Density, Acceleration, Kernel,
+                FluidNeighbours)
+
+    def process(self, dt):
+        for _, (fluid, visc, pos, vel, mass, rho, acc, kernel, nbrs) in \
+                esper.get_components(*self.requires):
+            explicit_viscosity(pos.data, vel.data, mass.data, rho.data, fluid.count, nbrs.index,
+                               nbrs.count, kernel.h, kernel.viscosity_laplacian, visc.dynamic,
+                               acc.data)
+
+
+@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+def explicit_viscosity(pos, vel, mass, rho, n, index, count, h, c_lap, mu, acc):
+    dim = pos.shape[1]
+    for i in numba.prange(n):
+        ax = 0.0
+        ay = 0.0
+        az = 0.0
+        for k in range(count[i]):
+            j = index[i, k]
+            _, _, _, r2 = separation(pos, i, pos, j)
+            w = mass[j] / rho[j] * viscosity_laplacian(r2 ** 0.5, h, c_lap)
+            ax += w * (vel[j, 0] - vel[i, 0])
+            ay += w * (vel[j, 1] - vel[i, 1])
+            if dim == 3:
+                az += w * (vel[j, 2] - vel[i, 2])
+        s = mu / rho[i]
+        acc[i, 0] += s * ax
+        acc[i, 1] += s * ay
+        if dim == 3:
+            acc[i, 2] += s * az
