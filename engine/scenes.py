@@ -9,12 +9,17 @@ import math
 from .simulation import Simulation
 
 
-def _spacing(spacing, particles, fluid_volume, dim):
+def _spacing(spacing, particles, extents):
+    """``spacing``, or with ``particles`` given, the largest spacing whose lattice fills a block
+    of these extents with at least that many particles."""
     if particles is None:
         return spacing
     if isinstance(particles, bool) or not isinstance(particles, int) or particles < 1:
         raise ValueError(f"particles must be a positive int, got {particles!r}")
-    return (fluid_volume / particles) ** (1.0 / dim)
+    s = (math.prod(extents) / particles) ** (1.0 / len(extents))
+    while math.prod(math.floor(e / s + 1e-9) for e in extents) < particles:
+        s *= 0.998
+    return s
 
 
 def dam_break(column_width=1.0, column_height=2.0, tank_width=4.0, tank_height=3.0,
@@ -26,11 +31,10 @@ def dam_break(column_width=1.0, column_height=2.0, tank_width=4.0, tank_height=3
     if dim == 3:
         tank_depth = 0.64 if tank_depth is None else tank_depth
         column_depth = tank_depth if column_depth is None else column_depth
-    volume = column_width * column_height * (column_depth if dim == 3 else 1.0)
-    spacing = _spacing(spacing, particles, volume, dim)
+    hi = (column_width, column_height) + ((column_depth,) if dim == 3 else ())
+    spacing = _spacing(spacing, particles, hi)
     domain = (tank_width, tank_height) + ((tank_depth,) if dim == 3 else ())
     sim = Simulation(dim=dim, domain=domain, spacing=spacing, solver=solver, **options)
-    hi = (column_width, column_height) + ((column_depth,) if dim == 3 else ())
     sim.add_block(lo=(0.0,) * dim, hi=hi, hydrostatic=True)
     return sim
 
@@ -43,8 +47,7 @@ def pool_at_rest(width=2.0, depth=1.0, tank_height=None, spacing=0.02, solver="w
     if dim == 3:
         tank_depth = width / 2.0 if tank_depth is None else tank_depth
     tank_height = 1.5 * depth if tank_height is None else tank_height
-    volume = width * depth * (tank_depth if dim == 3 else 1.0)
-    spacing = _spacing(spacing, particles, volume, dim)
+    spacing = _spacing(spacing, particles, (width, depth) + ((tank_depth,) if dim == 3 else ()))
     # the tank's width is a whole number of spacings so the lattice meets both walls
     cells = max(round(width / spacing), 2)
     width = cells * spacing

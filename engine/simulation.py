@@ -21,6 +21,8 @@ from .components import (WCSPH, Acceleration, BoundaryNeighbours, BoundaryPartic
 from .grid import grid_shape, sort_by_cell
 from .kernels import DENSITY_KERNELS, constants, density_constant
 from .materials import material as resolve_material
+from systems import REGISTRY
+
 from .schedule import SOLVERS, FluidProcessor, StepInfo
 
 STANDARD_GRAVITY = 9.81
@@ -192,6 +194,19 @@ class Simulation:
         frame_dt = checks.number("frame_dt", frame_dt, positive=True)
         with self._in_world():
             return self._processor.process(frame_dt)
+
+    def tick(self, name, dt=0.0):
+        """Run the one system ``name`` (a key of systems.REGISTRY) once, in this simulation's
+        world: for headless tests and tools that drive systems one at a time."""
+        checks.choice("system", name, REGISTRY)
+        dt = checks.number("dt", dt, non_negative=True)
+        with self._in_world():
+            REGISTRY[name]().process(dt)
+
+    def component(self, kind):
+        """The fluid entity's component of type ``kind`` (engine.components)."""
+        with self._in_world():
+            return esper.component_for_entity(self._entity, kind)
 
     def close(self):
         """Delete this simulation's esper world (it is unusable afterwards)."""

@@ -1,0 +1,78 @@
+"""NeighbourGrid finds exactly the pairs the O(n²) all-pairs search finds, and reorders every
+per-particle array consistently."""
+import numpy as np
+import pytest
+
+from conftest import brute_force_pairs, listed_pairs
+from engine import Simulation
+from engine.components import BoundaryNeighbours, BoundaryParticles, FluidNeighbours
+
+
+def sim_with(positions, dim, domain, spacing=0.05, velocities=None):
+    sim = Simulation(dim=dim, domain=domain, spacing=spacing)
+    sim.add_particles(positions, velocities)
+    sim.tick("neighbour_grid")
+    return sim
+
+
+def check_lists(sim):
+    pos = sim.positions
+    fluid = sim.component(FluidNeighbours)
+    assert listed_pairs(fluid, sim.count) == brute_force_pairs(pos, pos, sim.h)
+    boundary = sim.component(BoundaryParticles)
+    walls = sim.component(BoundaryNeighbours)
+    assert listed_pairs(walls, sim.count) == brute_force_pairs(pos, boundary.position, sim.h)
+
+
+CASES = {
+    "random": lambda rng, box, n: rng.uniform(0, 1, (n, len(box))) * box,
+    "clustered": lambda rng, box, n: np.clip(
+        box * 0.3 + rng.normal(0, 0.03, (n, len(box))), 0, box),
+    "one_point": lambda rng, box, n: np.tile(box * 0.5, (n, 1)),
+    "on_walls_and_cell_edges": lambda rng, box, n: np.minimum(np.round(
+        rng.uniform(0, 1, (n, len(box))) * box / 0.05) * 0.05, box),
+}
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_grid_equals_brute_force(dim, case, rng):
+    box = np.array([1.0, 0.6, 0.4][:dim])
+    n = 120 if case == "one_point" else 600
+    sim = sim_with(CASES[case](rng, box, n), dim, box)
+    check_lists(sim)
+
+
+def test_pairs_at_exactly_h_are_decided_as_brute_force(rng):
+    """A lattice whose spacing is h/2: many pairs sit at distance h, within an ulp."""
+    spacing = 0.05
+    sim = Simulation(dim=2, domain=(1.0, 1.0), spacing=spacing)
+    sim.add_block((0.0, 0.0), (1.0, 1.0))
+    sim.tick("neighbour_grid")
+    check_lists(sim)
+
+
+def test_stride_grows_when_particles_crowd():
+    sim = Simulation(dim=2, domain=(1.0, 1.0), spacing=0.05)
+    before = sim.component(FluidNeighbours).index.shape[1]
+    sim.add_particles(np.full((before * 3, 2), 0.5))
+    sim.tick("neighbour_grid")
+    nbrs = sim.component(FluidNeighbours)
+    assert nbrs.index.shape[1] >= before * 3
+    assert np.all(nbrs.count[:sim.count] == before * 3)
+
+
+def test_reorder_keeps_rows_together(rng):
+    """Every accessor's row k is the same particle after the sort: ids follow positions."""
+    box = np.array([1.0, 1.0])
+    pos = rng.uniform(0, 1, (500, 2))
+    vel = rng.normal(size=(500, 2))
+    sim = sim_with(pos, 2, box, velocities=vel)
+    ids = sim.ids
+    assert sorted(ids.tolist()) == list(range(500))
+    np.testing.assert_array_equal(sim.positions, pos[ids])
+    np.testing.assert_array_equal(sim.velocities, vel[ids])
+    # sorted by cell: the rows' cells never decrease
+    cells = np.floor(sim.positions / sim.h).astype(int) + 1
+    keys = cells[:, 1] * 1000 + cells[:, 0]
+    assert np.all(np.diff(keys) >= 0)

@@ -1,0 +1,151 @@
+"""The whole tick: a dam break behind Ritter's bound, the frame → substep policy, timings,
+determinism across thread counts, no recompiles between scenes, embedding in a game's world."""
+import math
+
+import esper
+import numba
+import numpy as np
+import pytest
+
+import engine
+from engine import Simulation, embed, materials, scenes
+from engine.reference import dam_break_time_scale, ritter_front_bound
+from engine.schedule import substep_names
+
+SYSTEMS = ["neighbour_grid", "density", "pressure_force", "viscosity_force", "integrate",
+           "collision"]
+
+
+def assert_sane(sim):
+    p, v = sim.positions, sim.velocities
+    assert np.all(np.isfinite(p)) and np.all(np.isfinite(v))
+    lo, hi = sim.domain
+    assert np.all((p >= lo) & (p <= hi))
+
+
+@pytest.mark.parametrize("dim,spacing,seconds", [(2, 0.05, 1.0), (3, 0.1, 0.4)])
+def test_dam_break_runs_with_its_front_behind_ritters_bound(dim, spacing, seconds):
+    """Front = the largest x of any particle (sensitive to one splashed particle, which makes
+    the bound a strict test)."""
+    sim = scenes.dam_break(spacing=spacing, dim=dim, column_width=0.5, column_height=1.0,
+                           tank_width=2.0, tank_height=1.5, tank_depth=0.3)
+    n = sim.count
+    scale = dam_break_time_scale(0.5)
+    ids = set(sim.ids.tolist())
+    while sim.time < seconds - 1e-9:
+        sim.step(1 / 60)
+        assert_sane(sim)
+        front = sim.positions[:, 0].max() / 0.5
+        assert front <= ritter_front_bound(sim.time * scale)
+    assert sim.count == n and set(sim.ids.tolist()) == ids
+    assert sim.positions[:, 0].max() > 1.5 * 0.5     # it did break
+
+
+def test_step_integrates_the_whole_frame_in_cfl_substeps():
+    sim = scenes.dam_break(spacing=0.05)
+    info = sim.step(1 / 60)
+    assert not info.slow_motion
+    assert info.simulated == pytest.approx(1 / 60, rel=1e-12)
+    assert sim.time == info.simulated
+    c, h = sim.sound_speed, sim.h
+    assert info.substeps >= math.ceil((1 / 60) / (0.15 * h / c))
+    assert c == pytest.approx(10 * math.sqrt(2 * 9.81 * 2.0), rel=0.02)
+
+
+def test_a_frame_the_cap_cannot_cover_runs_in_slow_motion():
+    sim = scenes.dam_break(spacing=0.05, max_substeps=5)
+    info = sim.step(1 / 60)
+    assert info.slow_motion and info.substeps == 5
+    assert 0 < info.simulated < 1 / 60
+    assert sim.time == pytest.approx(info.simulated)
+    info = sim.step(10.0)                     # a hitch: still 5 bounded substeps
+    assert info.slow_motion and info.substeps == 5
+    assert_sane(sim)
+
+
+def test_timings_name_every_system_that_ran_and_only_those():
+    sim = scenes.dam_break(spacing=0.1)
+    sim.step(1 / 60)
+    assert list(sim.timings) == SYSTEMS == substep_names("wcsph")
+    assert all(ms >= 0 for ms in sim.timings.values())
+    dry = Simulation(domain=(1.0, 1.0), spacing=0.05,
+                     material=materials.FluidMaterial("inviscid", 1000.0, viscosity=0.0))
+    dry.add_block((0, 0), (0.5, 0.5))
+    dry.step(1 / 60)
+    assert "viscosity_force" not in dry.timings
+
+
+def run_dam_break(threads):
+    previous = numba.get_num_threads()
+    engine.runtime.set_threads(threads)
+    try:
+        sim = scenes.dam_break(spacing=0.05)
+        for _ in range(20):
+            sim.step(1 / 60)
+        return sim.positions, sim.velocities, sim.densities, sim.ids, sim.time
+    finally:
+        numba.set_num_threads(previous)
+
+
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs two cores")
+def test_state_is_bit_identical_with_one_and_two_threads():
+    one, two = run_dam_break(1), run_dam_break(2)
+    for a, b in zip(one, two):
+        assert np.array_equal(a, b)
+
+
+def test_a_second_scene_compiles_nothing():
+    import systems
+    first = scenes.dam_break(spacing=0.1)
+    first.step(1 / 60)
+    kernels = [obj for mod in (systems.density, systems.pressure_force, systems.viscosity_force,
+                               systems.integrate, systems.collision, engine.grid)
+               for obj in vars(mod).values() if isinstance(obj, numba.core.registry.CPUDispatcher)]
+    before = {k: len(k.signatures) for k in kernels}
+    second = scenes.pool_at_rest(spacing=0.04, width=1.3)
+    second.add_particles([[0.3, 1.0]])           # grows capacity
+    for _ in range(2):
+        second.step(1 / 30)
+    assert {k: len(k.signatures) for k in kernels} == before
+
+
+class CountingGameProcessor(esper.Processor):
+    def __init__(self, log):
+        self.log = log
+
+    def process(self, frame_dt):
+        self.log.append(("game", frame_dt))
+
+
+def test_embedding_runs_game_processors_once_per_frame_and_fluid_substeps_inside():
+    log = []
+    sim = scenes.dam_break(spacing=0.1)
+    previous = esper.current_world
+    esper.switch_world("test-game")
+    try:
+        esper.add_processor(CountingGameProcessor(log), priority=10)
+        fluid = embed(sim, priority=5)
+        for _ in range(3):
+            esper.process(1 / 60)
+        assert log == [("game", 1 / 60)] * 3
+        assert sim.time == pytest.approx(3 / 60)
+        assert fluid.last_step.substeps > 3
+        assert esper.current_world == "test-game"
+        sim.step(1 / 60)                           # still steppable directly
+        assert esper.current_world == "test-game" and len(log) == 3
+        assert sim.count == 10 * 20
+    finally:
+        esper.switch_world(previous)
+        esper.delete_world("test-game")
+
+
+def test_step_restores_the_callers_world():
+    previous = esper.current_world
+    esper.switch_world("someone-elses")
+    try:
+        sim = scenes.dam_break(spacing=0.1)
+        sim.step(1 / 60)
+        assert esper.current_world == "someone-elses"
+    finally:
+        esper.switch_world(previous)
+        esper.delete_world("someone-elses")
