@@ -69,6 +69,7 @@ class WCSPH:
     gamma: float = 1.0                 # 1 = linear state equation, 7 = Tait
     artificial_viscosity: float = 0.0
     auto_sound_speed: bool = True      # c follows the scene's fluid height (10·sqrt(2 g H))
+    scratch: np.ndarray = field(default_factory=lambda: np.zeros(0))   # p/ρ² per particle
 
     @property
     def stiffness(self) -> float:

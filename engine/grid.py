@@ -24,27 +24,37 @@ def cell_coords(pos, i, origin, inv_cell, dims):
     return ix, iy, iz
 
 
-@numba.njit(cache=True)
-def sort_by_cell(pos, n, origin, inv_cell, dims, start, fill, cell, order):
-    """Counting sort of rows 0..n-1 by cell: fills ``order`` (sorted row k = old row order[k])
-    and ``start`` (cell c holds sorted rows start[c]:start[c+1]). Stable, so deterministic;
-    ``fill`` and ``cell`` are scratch."""
-    ncells = start.shape[0] - 1
+@numba.njit(parallel=True, cache=True)
+def assign_cells(pos, n, origin, inv_cell, dims, cell):
+    """cell[i] = the grid cell of row i (parallel: each row writes only its own entry)."""
     nx = dims[0]
     ny = dims[1]
+    for i in numba.prange(n):
+        ix, iy, iz = cell_coords(pos, i, origin, inv_cell, dims)
+        cell[i] = (iz * ny + iy) * nx + ix
+
+
+@numba.njit(cache=True)
+def counting_sort(n, cell, start, fill, order):
+    """Counting sort of rows 0..n-1 by ``cell``: fills ``order`` (sorted row k = old row
+    order[k]) and ``start`` (cell c holds sorted rows start[c]:start[c+1]). Stable, hence
+    deterministic; ``fill`` is scratch."""
     start[:] = 0
     for i in range(n):
-        ix, iy, iz = cell_coords(pos, i, origin, inv_cell, dims)
-        c = (iz * ny + iy) * nx + ix
-        cell[i] = c
-        start[c + 1] += 1
-    for c in range(ncells):
+        start[cell[i] + 1] += 1
+    for c in range(start.shape[0] - 1):
         start[c + 1] += start[c]
         fill[c] = start[c]
     for i in range(n):
         c = cell[i]
         order[fill[c]] = i
         fill[c] += 1
+
+
+def sort_by_cell(pos, n, origin, inv_cell, dims, start, fill, cell, order):
+    """Cells of rows 0..n-1, then the counting sort (``cell`` and ``fill`` are scratch)."""
+    assign_cells(pos, n, origin, inv_cell, dims, cell)
+    counting_sort(n, cell, start, fill, order)
 
 
 @numba.njit(parallel=True, cache=True)

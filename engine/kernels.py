@@ -84,7 +84,7 @@ def density_w(code, r2, h, h2):
     if r2 >= h2:
         return 0.0
     if code == 0:
-        t = h - r2 ** 0.5
+        t = h - math.sqrt(r2)
     else:
         t = h2 - r2
     return t * t * t

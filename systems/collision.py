@@ -6,6 +6,8 @@ stops at the wall), and the tangential velocity loses up to ``friction × Δv_no
 never reversing. The boundary particles' pressure keeps particles off the walls in normal flow;
 this is the guarantee that none ever leaves.
 """
+import math
+
 import esper
 import numba
 
@@ -47,7 +49,7 @@ def collide_with_box(pos, vel, n, lo, hi, restitution, friction):
                             if e != d:
                                 vt2 += vel[i, e] * vel[i, e]
                         if vt2 > 0.0:
-                            vt = vt2 ** 0.5
+                            vt = math.sqrt(vt2)
                             scale = max(vt - friction * dvn, 0.0) / vt
                             for e in range(dim):
                                 if e != d:

@@ -6,6 +6,8 @@ over the accelerations each substep. Integrate also clears the accelerations it 
 force systems of the next substep add into them) and reports the largest speed, which sets the
 next substep's CFL time step.
 """
+import math
+
 import esper
 import numba
 
@@ -36,7 +38,7 @@ def symplectic_euler(pos, vel, acc, n, gravity, dt):
             acc[i, d] = 0.0
             v2 += v * v
         fastest2 = max(fastest2, v2)
-    return fastest2 ** 0.5
+    return math.sqrt(fastest2)
 
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
@@ -49,4 +51,4 @@ def max_speed(vel, n):
         for d in range(dim):
             v2 += vel[i, d] * vel[i, d]
         fastest2 = max(fastest2, v2)
-    return fastest2 ** 0.5
+    return math.sqrt(fastest2)

@@ -10,8 +10,11 @@ pᵢ/ρᵢ², the force that conserves energy. (Mirroring pᵢ into the symmetri
 doubles it; measured here, that pumps energy into a resting pool until it boils.) Negative pressure is clamped to 0, so a free surface does not pull
 particles into clumps (tensile instability). Kernel gradient: spiky (engine.kernels).
 """
+import math
+
 import esper
 import numba
+import numpy as np
 
 from engine.components import (Acceleration, BoundaryNeighbours, BoundaryParticles, Density,
                                Fluid, FluidNeighbours, Kernel, Mass, Material, Position,
@@ -27,11 +30,13 @@ class PressureForce(esper.Processor):
     def process(self, dt):
         for _, (fluid, eos, pos, vel, mass, rho, p, acc, kernel, material, nbrs, boundary,
                 bnbrs) in esper.get_components(*self.requires):
+            if eos.scratch.shape[0] < fluid.capacity:
+                eos.scratch = np.zeros(fluid.capacity)
             wcsph_pressure_force(pos.data, vel.data, mass.data, rho.data, fluid.count,
                                  nbrs.index, nbrs.count, boundary.position, boundary.volume,
                                  bnbrs.index, bnbrs.count, kernel.h, kernel.spiky_grad,
                                  material.rest_density, eos.sound_speed, eos.gamma,
-                                 eos.artificial_viscosity, p.data, acc.data)
+                                 eos.artificial_viscosity, p.data, eos.scratch, acc.data)
 
 
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
@@ -47,15 +52,19 @@ def state_equation(rho, rest_density, sound_speed, gamma):
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
 def wcsph_pressure_force(pos, vel, mass, rho, n, index, count, b_pos, b_volume, b_index,
                          b_count, h, c_grad, rest_density, sound_speed, gamma, alpha,
-                         pressure, acc):
+                         pressure, term, acc):
     for i in numba.prange(n):
-        pressure[i] = state_equation(rho[i], rest_density, sound_speed, gamma)
+        p = state_equation(rho[i], rest_density, sound_speed, gamma)
+        pressure[i] = p
+        term[i] = p / (rho[i] * rho[i])
     three_d = pos.shape[1] == 3
     h_smooth = 0.5 * h                       # Monaghan's h is half the support
     eps2 = 0.01 * h_smooth * h_smooth
     r_min = 1e-6 * h
+    # Monaghan: Πᵢⱼ = −α c h_s (vᵢⱼ·xᵢⱼ) / ((r² + 0.01 h_s²) ρ̄ᵢⱼ) when approaching, ρ̄ the mean
+    av = -2.0 * alpha * sound_speed * h_smooth
     for i in numba.prange(n):
-        p_over_rho2 = pressure[i] / (rho[i] * rho[i])
+        p_over_rho2 = term[i]
         ax = 0.0
         ay = 0.0
         az = 0.0
@@ -70,28 +79,26 @@ def wcsph_pressure_force(pos, vel, mass, rho, n, index, count, b_pos, b_volume, 
                 dy = 0.0
                 dz = 0.0
                 r2 = r_min * r_min
-            r = r2 ** 0.5
+            r = math.sqrt(r2)
             g = spiky_grad_factor(r, h, c_grad)
-            s = p_over_rho2 + pressure[j] / (rho[j] * rho[j])
+            s = p_over_rho2 + term[j]
             if alpha > 0.0:
                 vr = (vel[i, 0] - vel[j, 0]) * dx + (vel[i, 1] - vel[j, 1]) * dy
                 if three_d:
                     vr += (vel[i, 2] - vel[j, 2]) * dz
                 if vr < 0.0:
-                    mu = h_smooth * vr / (r2 + eps2)
-                    s += -alpha * sound_speed * mu / (0.5 * (rho[i] + rho[j]))
+                    s += av * vr / ((r2 + eps2) * (rho[i] + rho[j]))
             f = -mass[j] * s * g
             ax += f * dx
             ay += f * dy
             az += f * dz
-        wall = 0.0
         bx = 0.0
         by = 0.0
         bz = 0.0
         for k in range(b_count[i]):
             b = b_index[i, k]
             dx, dy, dz, r2 = separation(pos, i, b_pos, b)
-            r = max(r2 ** 0.5, r_min)
+            r = max(math.sqrt(r2), r_min)
             g = b_volume[b] * spiky_grad_factor(r, h, c_grad)
             bx += g * dx
             by += g * dy

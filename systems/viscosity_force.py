@@ -4,6 +4,8 @@ The pair terms are equal and opposite (mᵢ mⱼ/(ρᵢ ρⱼ) is symmetric), so
 ∇²W is the viscosity-kernel Laplacian of engine.kernels (2D and 3D). Runs only on bodies that
 have a Viscosity component.
 """
+import math
+
 import esper
 import numba
 
@@ -35,7 +37,7 @@ def explicit_viscosity(pos, vel, mass, rho, n, index, count, h, c_lap, mu, acc):
         for k in range(count[i]):
             j = index[i, k]
             _, _, _, r2 = separation(pos, i, pos, j)
-            w = mass[j] / rho[j] * viscosity_laplacian(r2 ** 0.5, h, c_lap)
+            w = mass[j] / rho[j] * viscosity_laplacian(math.sqrt(r2), h, c_lap)
             ax += w * (vel[j, 0] - vel[i, 0])
             ay += w * (vel[j, 1] - vel[i, 1])
             if dim == 3:

@@ -1,0 +1,166 @@
+"""Benchmark: wall time per frame and per particle-substep of a scene, per system, beside the
+machine's ceiling (shared/tools/limit_probe.py) measured in the same run.
+
+    python -m demo.bench --scene dam_break --particles 20000 --frames 60 [--dim 3] [--json]
+    python -m demo.bench --wait-policy both      # the same run under each OpenMP wait policy
+
+Kernel compilation (or the numba cache load) happens in a warm-up run on a small scene first
+and is reported as ``compile_s``, excluded from every other figure.
+"""
+import argparse
+import contextlib
+import importlib.util
+import io
+import json
+import os
+import pathlib
+import re
+import statistics
+import subprocess
+import sys
+import time
+
+PROBE = pathlib.Path(__file__).resolve().parents[1].parent / "shared" / "tools" / "limit_probe.py"
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(prog="python -m demo.bench", description=__doc__.split("\n\n")[0])
+    p.add_argument("--scene", default="dam_break", help="a key of engine.scenes.SCENES")
+    p.add_argument("--particles", type=int, default=20000, help="about this many particles")
+    p.add_argument("--frames", type=int, default=60, help="1/60 s frames to time")
+    p.add_argument("--dim", type=int, choices=(2, 3), default=2)
+    p.add_argument("--solver", default="wcsph")
+    p.add_argument("--threads", type=int, default=None, help="numba threads (default: all)")
+    p.add_argument("--wait-policy", choices=("default", "active", "passive", "both"),
+                   default=None, help="OpenMP wait policy; 'both' runs active and passive and "
+                   "the default, each in a fresh process, and compares them")
+    p.add_argument("--probe", default=str(PROBE), help="path of limit_probe.py ('' to skip)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    return p.parse_args(argv)
+
+
+def warm_up(dim, solver):
+    """Compile (or load from cache) every kernel the run will use; returns seconds."""
+    t0 = time.perf_counter()
+    from engine import scenes
+    sim = scenes.build("dam_break", dim=dim, solver=solver, spacing=0.1 if dim == 2 else 0.2,
+                       tank_depth=0.4)
+    sim.step(1 / 60)
+    return time.perf_counter() - t0
+
+
+def probe(path, n):
+    """ns per particle per substep of the limit probe at about n particles (float64): the
+    median of three runs (the machine is shared and noisy)."""
+    if not path or not os.path.exists(path):
+        return None
+    spec = importlib.util.spec_from_file_location("limit_probe", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    import numpy as np
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        for _ in range(4):                  # the first compiles or loads its cache
+            module.run(n, np.float64)
+    found = [float(x) for x in re.findall(r"ns/particle/step\s+([\d.]+)", out.getvalue())]
+    return statistics.median(found[1:]) if len(found) > 1 else None
+
+
+def run(args):
+    import numba
+
+    from demo.progress import Progress
+    from engine import runtime, scenes
+    if args.threads:
+        runtime.set_threads(args.threads)
+    compile_s = warm_up(args.dim, args.solver)
+    sim = scenes.build(args.scene, particles=args.particles, dim=args.dim, solver=args.solver)
+    sim.step(1 / 60)                         # first frame: lists sized, caches warm
+    frame_ms, substeps, per_system = [], 0, {}
+    bar = Progress(args.frames, f"{args.scene} {sim.count} particles")
+    for k in range(args.frames):
+        t0 = time.perf_counter()
+        info = sim.step(1 / 60)
+        frame_ms.append(1e3 * (time.perf_counter() - t0))
+        substeps += info.substeps
+        for name, ms in sim.timings.items():
+            per_system[name] = per_system.get(name, 0.0) + ms
+        bar.update(k + 1, f"{frame_ms[-1]:.0f} ms/frame")
+    bar.close()
+    total_ms = sum(frame_ms)
+    ns = 1e6 * total_ms / (substeps * sim.count)
+    probe_ns = probe(args.probe, sim.count) if args.dim == 2 else None
+    return {
+        "scene": args.scene, "solver": args.solver, "dim": args.dim, "particles": sim.count,
+        "frames": args.frames, "threads": numba.get_num_threads(),
+        "wait_policy": runtime.wait_policy(),
+        "substeps_per_frame": substeps / args.frames,
+        "ms_per_frame": total_ms / args.frames,
+        "ms_per_frame_median": statistics.median(frame_ms),
+        "ns_per_particle_substep": ns,
+        "wall_s_per_sim_s": total_ms / 1e3 / sim.last_step.simulated / args.frames
+        if sim.last_step.simulated else None,
+        "systems_ms": {k: v / args.frames for k, v in per_system.items()},
+        "systems_ns_per_particle_substep": {k: 1e6 * v / (substeps * sim.count)
+                                            for k, v in per_system.items()},
+        "compile_s": compile_s,
+        "probe_ns_per_particle_substep": probe_ns,
+        "ratio_to_probe": ns / probe_ns if probe_ns else None,
+    }
+
+
+def report(r):
+    print(f"{r['scene']} ({r['solver']}, {r['dim']}D): {r['particles']} particles, "
+          f"{r['threads']} threads, OpenMP wait policy {r['wait_policy']}")
+    print(f"  compile/cache load  {r['compile_s']:.2f} s (excluded below)")
+    print(f"  substeps per frame  {r['substeps_per_frame']:.1f}")
+    print(f"  ms per 1/60 s frame {r['ms_per_frame']:.1f} (median {r['ms_per_frame_median']:.1f})"
+          f"  -> {r['wall_s_per_sim_s']:.1f} s wall per simulated s")
+    print(f"  ns per particle per substep {r['ns_per_particle_substep']:.1f}")
+    if r["probe_ns_per_particle_substep"]:
+        print(f"  limit probe (same N, same run) {r['probe_ns_per_particle_substep']:.1f} ns"
+              f"  -> ratio {r['ratio_to_probe']:.2f}")
+    print("  per system (ms per frame, ns per particle per substep):")
+    for name, ms in r["systems_ms"].items():
+        print(f"    {name:18s} {ms:8.2f} {r['systems_ns_per_particle_substep'][name]:8.1f}")
+
+
+def compare_policies(argv):
+    """Run the benchmark once per wait policy, each in a fresh process (the policy is read
+    when libgomp starts), and print them side by side."""
+    rows = []
+    for policy in ("default", "active", "passive"):
+        env = dict(os.environ, FLOT_OMP_WAIT_POLICY=policy)
+        env.pop("OMP_WAIT_POLICY", None)
+        cmd = [sys.executable, "-m", "demo.bench", *argv, "--json"]
+        out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True).stdout
+        rows.append(json.loads(out))
+    print("policy    ms/frame  median  ns/particle/substep  ratio_to_probe")
+    for r in rows:
+        ratio = f"{r['ratio_to_probe']:.2f}" if r["ratio_to_probe"] else "-"
+        print(f"{r['wait_policy']:8s} {r['ms_per_frame']:9.1f} {r['ms_per_frame_median']:7.1f} "
+              f"{r['ns_per_particle_substep']:20.1f} {ratio:>14s}")
+    return rows
+
+
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
+    args = parse_args(argv)
+    if args.wait_policy == "both":
+        rest = [a for a in argv if a not in ("--wait-policy", "both", "--json")]
+        rows = compare_policies(rest)
+        if args.json:
+            print(json.dumps(rows))
+        return
+    if args.wait_policy and os.environ.get("FLOT_OMP_WAIT_POLICY", "default") != args.wait_policy:
+        env = dict(os.environ, FLOT_OMP_WAIT_POLICY=args.wait_policy)
+        sys.exit(subprocess.call([sys.executable, "-m", "demo.bench", *argv], env=env))
+    result = run(args)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        report(result)
+
+
+if __name__ == "__main__":
+    main()
