@@ -188,3 +188,17 @@ class BoundaryParticles:
     position: np.ndarray         # (M, dim)
     volume: np.ndarray           # (M,) m^dim
     start: np.ndarray            # (cells+1,) int64
+
+
+# --- effects ---------------------------------------------------------------------------------
+@dataclass(eq=False)
+class Stirrer:
+    """A hand in the water (the demo's mouse), on an entity of its own that exists only while
+    it acts. ``mode`` "push" drags particles within ``radius`` towards the stirrer's
+    ``velocity`` at rate ``strength`` (1/s); "attract" pulls them towards ``position`` with
+    ``strength``² (1/s²), damped at ``strength``."""
+    position: np.ndarray
+    velocity: np.ndarray
+    radius: float
+    strength: float = 30.0
+    mode: str = "push"

@@ -24,7 +24,7 @@ import esper
 from systems import REGISTRY
 from systems.integrate import max_speed
 
-from .components import WCSPH, Fluid, Kernel, StepControl, Velocity
+from .components import WCSPH, Fluid, Kernel, StepControl, Stirrer, Velocity
 
 PRESSURE = "<pressure>"
 
@@ -33,6 +33,7 @@ SUBSTEP = (
     "density",           # summation density, walls included
     PRESSURE,            # the solver's pressure systems (SOLVERS below)
     "viscosity_force",   # explicit viscosity (bodies with a Viscosity component)
+    "stir",              # the mouse's push/pull, only while a Stirrer entity exists
     "integrate",         # symplectic Euler + gravity
     "collision",         # walls: nobody leaves the box
 )
@@ -110,8 +111,11 @@ def substep_names(solver: str) -> list[str]:
 
 
 def substep_limit(bodies) -> float:
-    """Largest stable dt over all fluid bodies: λ h / (c + |v|max)."""
+    """Largest stable dt over all fluid bodies: λ h / (c + |v|max); a stirrer's relaxation
+    rate s also needs dt ≤ 0.5 / s."""
     limit = float("inf")
+    for _, stirrer in esper.get_component(Stirrer):
+        limit = min(limit, 0.5 / stirrer.strength)
     for ent, (_, kernel, control, _) in bodies:
         eos = esper.try_component(ent, WCSPH)
         signal = (eos.sound_speed if eos is not None else 0.0) + control.max_speed

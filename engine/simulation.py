@@ -17,11 +17,12 @@ from .lattice import lattice_kernel_sum, spiky_gradient_normalisation
 from .components import (WCSPH, Acceleration, BoundaryNeighbours, BoundaryParticles, CellGrid,
                          Density, Domain, Fluid, FluidNeighbours, Gravity, Kernel, Mass,
                          Material, ParticleArray, ParticleId, Position, Pressure, StepControl,
-                         Velocity, Viscosity, Walls)
+                         Stirrer, Velocity, Viscosity, Walls)
 from .grid import grid_shape, sort_by_cell
 from .kernels import DENSITY_KERNELS, constants, density_constant
 from .materials import material as resolve_material
 from systems import REGISTRY
+from systems.stir import MODES as STIR_MODES
 
 from .schedule import SOLVERS, FluidProcessor, StepInfo
 
@@ -94,6 +95,7 @@ class Simulation:
         self.h = h
         self.solver = solver
         self._world = f"flot-{next(_world_ids)}"
+        self._stirrer = self._stirrer_entity = None
         self._processor = FluidProcessor(solver)
 
         k = constants(h, dim)
@@ -194,6 +196,35 @@ class Simulation:
         frame_dt = checks.number("frame_dt", frame_dt, positive=True)
         with self._in_world():
             return self._processor.process(frame_dt)
+
+    def stir(self, position, velocity=None, radius=0.25, strength=30.0, mode="push"):
+        """Put a stirrer (the mouse's hand) in the water, or move the one there: ``push``
+        drags water within ``radius`` m towards ``velocity`` (m/s); ``attract`` pulls it to
+        ``position``. It stays until ``stop_stirring()``; while none exists, stirring costs
+        nothing."""
+        pos = checks.vector("position", position, self.dim)
+        vel = np.zeros(self.dim) if velocity is None else checks.vector("velocity", velocity, self.dim)
+        radius = checks.number("radius", radius, positive=True)
+        strength = checks.number("strength", strength, positive=True)
+        checks.choice("mode", mode, STIR_MODES)
+        if self._stirrer is None:
+            self._stirrer = Stirrer(pos, vel, radius, strength, mode)
+            with self._in_world():
+                self._stirrer_entity = esper.create_entity(self._stirrer)
+        else:
+            st = self._stirrer
+            st.position[:], st.velocity[:] = pos, vel
+            st.radius, st.strength, st.mode = radius, strength, mode
+        return self._stirrer
+
+    def stop_stirring(self):
+        """Take the stirrer out of the water (its entity is deleted)."""
+        if self._stirrer is not None:
+            with self._in_world():
+                esper.delete_entity(self._stirrer_entity, immediate=True)
+            self._stirrer = self._stirrer_entity = None
+
+    stirrer = property(lambda self: self._stirrer, doc="The active Stirrer, or None.")
 
     def tick(self, name, dt=0.0):
         """Run the one system ``name`` (a key of systems.REGISTRY) once, in this simulation's
@@ -368,6 +399,7 @@ def embed(sim: Simulation, priority: int = 0) -> FluidProcessor:
         raise ValueError(f"the simulation already lives in the current world {target!r}")
     comps = sim.components
     old = sim._world
+    sim.stop_stirring()
     entity = esper.create_entity(*comps)
     esper.add_processor(sim._processor, priority)
     sim._world, sim._entity = target, entity

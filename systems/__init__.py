@@ -13,6 +13,7 @@ from .density import Density
 from .integrate import Integrate
 from .neighbour_grid import NeighbourGrid
 from .pressure_force import PressureForce
+from .stir import Stir
 from .viscosity_force import ViscosityForce
 
 REGISTRY = {cls.name: cls for cls in (
@@ -20,9 +21,10 @@ REGISTRY = {cls.name: cls for cls in (
     Density,
     PressureForce,
     ViscosityForce,
+    Stir,
     Integrate,
     Collision,
 )}
 
 __all__ = ["REGISTRY", "NeighbourGrid", "Density", "PressureForce", "ViscosityForce",
-           "Integrate", "Collision"]
+           "Stir", "Integrate", "Collision"]

@@ -66,7 +66,8 @@ def test_a_frame_the_cap_cannot_cover_runs_in_slow_motion():
 def test_timings_name_every_system_that_ran_and_only_those():
     sim = scenes.dam_break(spacing=0.1)
     sim.step(1 / 60)
-    assert list(sim.timings) == SYSTEMS == substep_names("wcsph")
+    assert list(sim.timings) == SYSTEMS
+    assert substep_names("wcsph") == SYSTEMS[:4] + ["stir"] + SYSTEMS[4:]
     assert all(ms >= 0 for ms in sim.timings.values())
     dry = Simulation(domain=(1.0, 1.0), spacing=0.05,
                      material=materials.FluidMaterial("inviscid", 1000.0, viscosity=0.0))
@@ -149,3 +150,31 @@ def test_step_restores_the_callers_world():
     finally:
         esper.switch_world(previous)
         esper.delete_world("someone-elses")
+
+
+def test_stirrer_pushes_water_along_its_motion_and_costs_nothing_when_gone():
+    sim = scenes.pool_at_rest(width=1.0, depth=0.5, spacing=0.05)
+    sim.step(1 / 60)
+    assert "stir" not in sim.timings
+    sim.stir((0.5, 0.25), velocity=(2.0, 0.0), radius=0.2)
+    for _ in range(5):
+        sim.step(1 / 60)
+    assert "stir" in sim.timings
+    near = np.linalg.norm(sim.positions - [0.5, 0.25], axis=1) < 0.2
+    assert sim.velocities[near, 0].mean() > 0.3
+    sim.stop_stirring()
+    sim.step(1 / 60)
+    assert "stir" not in sim.timings and sim.stirrer is None
+
+
+def test_attracting_stirrer_pulls_water_towards_it():
+    sim = scenes.pool_at_rest(width=1.0, depth=0.5, spacing=0.05)
+    sim.stir((0.8, 0.3), radius=0.4, mode="attract")
+    before = np.linalg.norm(sim.positions - [0.8, 0.3], axis=1)
+    ids = sim.ids
+    for _ in range(5):
+        sim.step(1 / 60)
+    after = np.linalg.norm(sim.positions - [0.8, 0.3], axis=1)
+    order = np.argsort(sim.ids)
+    moved = after[order] - before[np.argsort(ids)]
+    assert moved[before[np.argsort(ids)] < 0.3].mean() < 0

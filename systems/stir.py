@@ -1,0 +1,46 @@
+"""Stir: the mouse (or a scripted path) pushes or pulls the water near it.
+
+Runs only while a Stirrer entity exists (the demo creates it on mouse-down and deletes it on
+mouse-up), so water nobody touches pays nothing. Weight w = (1 − d²/R²)² within the radius R;
+push: aᵢ += s·w·(v_stirrer − vᵢ); attract: aᵢ += w·(s²·(x_stirrer − xᵢ) − s·vᵢ).
+"""
+import esper
+import numba
+
+from engine.components import Acceleration, Fluid, Position, Stirrer, Velocity
+from engine.kernels import FASTMATH
+
+MODES = {"push": 0, "attract": 1}
+
+
+class Stir(esper.Processor):
+    name = "stir"
+    requires = (Stirrer,)
+    fluid = (Fluid, Position, Velocity, Acceleration)
+
+    def process(self, dt):
+        for _, stirrer in esper.get_component(Stirrer):
+            for _, (fluid, pos, vel, acc) in esper.get_components(*self.fluid):
+                stir(pos.data, vel.data, fluid.count, stirrer.position, stirrer.velocity,
+                     stirrer.radius, stirrer.strength, MODES[stirrer.mode], acc.data)
+
+
+@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+def stir(pos, vel, n, centre, velocity, radius, strength, mode, acc):
+    dim = pos.shape[1]
+    r2max = radius * radius
+    for i in numba.prange(n):
+        d2 = 0.0
+        for d in range(dim):
+            e = pos[i, d] - centre[d]
+            d2 += e * e
+        if d2 >= r2max:
+            continue
+        q = 1.0 - d2 / r2max
+        w = q * q
+        for d in range(dim):
+            if mode == 0:
+                acc[i, d] += strength * w * (velocity[d] - vel[i, d])
+            else:
+                acc[i, d] += w * (strength * strength * (centre[d] - pos[i, d])
+                                  - strength * vel[i, d])
