@@ -1,4 +1,71 @@
-"""``python -m demo``: until the pygame front end lands, runs the benchmark (demo.bench)."""
-from demo.bench import main
+"""``python -m demo``: the pygame demo (see demo/app.py for the controls).
 
-main()
+    python -m demo --headless --scene dam_break --frames 120 --screenshot out.png
+    python -m demo --headless --scene pool_at_rest --frames 240 --stir 0.5,0.5:2.5,0.5 --record frames/
+"""
+import argparse
+import os
+import sys
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(prog="python -m demo", description="Flot: stir the water.")
+    p.add_argument("--scene", default="dam_break", help="a built-in scene name (engine.scenes)")
+    p.add_argument("--headless", action="store_true",
+                   help="no window (SDL_VIDEODRIVER=dummy); use with --frames")
+    p.add_argument("--frames", type=int, default=None, help="stop after this many frames")
+    p.add_argument("--size", default="1280x720", help="window size WxH in pixels")
+    p.add_argument("--screenshot", default=None, help="save the last frame as this PNG")
+    p.add_argument("--record", default=None,
+                   help="save frames: a folder (numbered PNGs) or FILE.gif (needs Pillow)")
+    p.add_argument("--stir", default=None, help="scripted stir path 'x0,y0:x1,y1[:...]' (m)")
+    p.add_argument("--stir-speed", type=float, default=2.0, help="scripted stir speed (m/s)")
+    p.add_argument("--particles", type=int, default=None, help="about this many particles")
+    p.add_argument("--spacing", type=float, default=None, help="particle spacing (m)")
+    args = p.parse_args(argv)
+    try:
+        w, h = (int(v) for v in args.size.lower().split("x"))
+        if w < 64 or h < 64:
+            raise ValueError
+        args.size = (w, h)
+    except ValueError:
+        p.error(f"--size wants WxH of at least 64x64, got {args.size!r}")
+    if args.headless and args.frames is None:
+        args.frames = 120
+    if args.frames is not None and args.frames < 1:
+        p.error("--frames must be at least 1")
+    return args
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    if args.headless:
+        os.environ["SDL_VIDEODRIVER"] = "dummy"
+        os.environ["SDL_AUDIODRIVER"] = "dummy"
+    os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+    from demo.app import DemoApp, Recorder, StirPath, demo_scene
+    from demo.progress import Progress
+    try:
+        scene = demo_scene(args.scene)
+        stir = StirPath.parse(args.stir, args.stir_speed) if args.stir else None
+    except ValueError as error:
+        sys.exit(f"python -m demo: {error}")
+    overrides = {}
+    if args.particles:
+        overrides["particles"] = args.particles
+    if args.spacing:
+        overrides["spacing"] = args.spacing
+    app = DemoApp(scene, size=args.size, overrides=overrides, stir_path=stir)
+    record = Recorder(args.record) if args.record else None
+    progress = Progress(args.frames, args.scene) if args.frames else None
+    frames = app.run(args.frames, screenshot=args.screenshot, record=record, progress=progress)
+    if progress is not None:
+        progress.close()
+    if args.frames:
+        ms = sorted(app.frame_ms)
+        print(f"{frames} frames of {app.label} ({app.sim.count} particles): median "
+              f"{ms[len(ms) // 2]:.1f} ms per frame" + (f"; saved {args.screenshot}" if args.screenshot else ""))
+
+
+if __name__ == "__main__":
+    main()

@@ -3,6 +3,7 @@ machine's ceiling (shared/tools/limit_probe.py) measured in the same run.
 
     python -m demo.bench --scene dam_break --particles 20000 --frames 60 [--dim 3] [--json]
     python -m demo.bench --wait-policy both      # the same run under each OpenMP wait policy
+    python -m demo.bench --render --particles 20000   # the metaball renderer at 1280×720
 
 Kernel compilation (or the numba cache load) happens in a warm-up run on a small scene first
 and is reported as ``compile_s``, excluded from every other figure.
@@ -35,6 +36,9 @@ def parse_args(argv=None):
                    default=None, help="OpenMP wait policy; 'both' runs active and passive and "
                    "the default, each in a fresh process, and compares them")
     p.add_argument("--probe", default=str(PROBE), help="path of limit_probe.py ('' to skip)")
+    p.add_argument("--render", action="store_true",
+                   help="time the metaball renderer on the scene's state after --frames frames")
+    p.add_argument("--size", default="1280x720", help="render size WxH (with --render)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     return p.parse_args(argv)
 
@@ -109,6 +113,37 @@ def run(args):
     }
 
 
+def run_render(args):
+    """Median and best ms of MetaballRenderer.draw over 100 draws of one simulation state."""
+    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+    os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+    import pygame
+
+    from demo.render import Camera, MetaballRenderer
+    from engine import scenes
+    w, h = (int(v) for v in args.size.lower().split("x"))
+    pygame.display.init()
+    screen = pygame.display.set_mode((w, h))
+    sim = scenes.build(args.scene, particles=args.particles, dim=args.dim, solver=args.solver)
+    for _ in range(args.frames):
+        sim.step(1 / 60)
+    lo, hi = sim.domain
+    camera = Camera.fit(lo, hi, (w, h), top=44)
+    renderer = MetaballRenderer()
+    pos, vel = sim.positions, sim.velocities
+    tank = camera.rect(lo, hi)
+    renderer.draw(screen, pos, vel, camera, sim.spacing, tank)    # compile / cache load
+    times = []
+    for _ in range(100):
+        screen.fill((18, 20, 26))
+        t0 = time.perf_counter()
+        renderer.draw(screen, pos, vel, camera, sim.spacing, tank)
+        times.append(1e3 * (time.perf_counter() - t0))
+    return {"scene": args.scene, "particles": sim.count, "size": [w, h],
+            "sim_time_s": sim.time, "render_ms_median": statistics.median(times),
+            "render_ms_min": min(times)}
+
+
 def report(r):
     print(f"{r['scene']} ({r['solver']}, {r['dim']}D): {r['particles']} particles, "
           f"{r['threads']} threads, OpenMP wait policy {r['wait_policy']}")
@@ -155,10 +190,18 @@ def main(argv=None):
     if args.wait_policy and os.environ.get("FLOT_OMP_WAIT_POLICY", "default") != args.wait_policy:
         env = dict(os.environ, FLOT_OMP_WAIT_POLICY=args.wait_policy)
         sys.exit(subprocess.call([sys.executable, "-m", "demo.bench", *argv], env=env))
-    result = run(args)
+    if args.render:
+        result = run_render(args)
+        if not args.json:
+            print(f"render {result['scene']} at t = {result['sim_time_s']:.2f} s, "
+                  f"{result['particles']} particles, {args.size}: median "
+                  f"{result['render_ms_median']:.2f} ms, best {result['render_ms_min']:.2f} ms")
+            return
+    else:
+        result = run(args)
     if args.json:
         print(json.dumps(result))
-    else:
+    elif not args.render:
         report(result)
 
 

@@ -5,9 +5,10 @@ Pipeline per frame (numba, no Python loop over particles or pixels):
      weight (1 − d²/R²)², each thread into a private copy (no races), then sum the copies;
      the speed field is splatted alongside, weighted the same way;
   2. per screen pixel, sample the field bilinearly and threshold it: a crisp, smooth outline;
-  3. shade through a colour lookup table: depth below the free surface (pixels of water above
-     in the same column) tints from light to deep blue, the first pixels under the surface form
-     a bright rim, and fast water turns to foam white.
+  3. shade through a colour lookup table: depth below the free surface (the distance to the
+     nearest air, a chamfer distance transform on the field's cells, walls counting as solid)
+     tints from light to deep blue, so a thin sheet stays light and a deep pool goes dark; the
+     first pixels under an upward-facing surface form a bright rim; fast water turns to foam.
 Pixels outside the water are left as they were, so the game's background shows.
 
 The renderer only reads positions and velocities (pymunk's pygame_util pattern): it never
@@ -23,7 +24,7 @@ SURFACE = (120, 205, 240)     # colour just under the free surface
 DEEP = (12, 48, 118)          # colour at DEPTH_PX below it
 RIM = (215, 245, 255)         # the bright line at the surface
 FOAM = (240, 248, 255)        # fast water
-DEPTH_PX = 220
+DEPTH_PX = 160
 RIM_PX = 2
 FOAM_LEVELS = 32
 
@@ -91,11 +92,13 @@ class MetaballRenderer:
             self._luts[key] = table
         return self._luts[key]
 
-    def draw(self, surface, positions, velocities, camera, spacing):
-        """Draw the water; ``spacing`` is the particle spacing in metres."""
+    def draw(self, surface, positions, velocities, camera, spacing, container=None):
+        """Draw the water; ``spacing`` is the particle spacing in metres. ``container`` (a
+        pygame.Rect, e.g. the tank on screen) marks where air can be: outside it counts as
+        solid wall for the depth tint."""
         if surface.get_bitsize() != 32:
             canvas = surface.convert(32)
-            self.draw(canvas, positions, velocities, camera, spacing)
+            self.draw(canvas, positions, velocities, camera, spacing, container)
             surface.blit(canvas, (0, 0))
             return
         w, h = surface.get_size()
@@ -105,6 +108,7 @@ class MetaballRenderer:
             self._field = np.zeros((threads, 2, ny, nx))
             self._total = np.zeros((2, ny, nx))
             self._active = np.zeros((ny, nx), np.bool_)
+            self._depth = np.zeros((2, ny, nx))
             self._run = np.zeros(w, np.int64)
         self._active[:] = False
         if len(positions) == 0:
@@ -116,22 +120,30 @@ class MetaballRenderer:
         # normalise so resting water (one particle per s_px²) gives 1: ∫(1−q²)² dA = πR²/3
         weight = (s_px / self.cell) ** 2 / (math.pi * radius * radius / 3.0)
         to_cells = np.array([camera.scale, camera.offset_x, camera.offset_y]) / self.cell
+        box = container if container is not None else pygame.Rect(-10**6, -10**6, 2 * 10**6, 2 * 10**6)
+        # air can be only inside the container, a spacing clear of its walls (water resting
+        # on a wall ends about half a spacing short of it); in cells, samples at (c + 0.5)·cell
+        m = max(s_px, self.cell)
+        room = np.array([box.left + m, box.right - m, box.top + m, box.bottom - m],
+                        np.float64) / self.cell - 0.5
         splat(pos, vel, to_cells, radius, weight, self._field, self._total, self.threshold,
-              self._active)
+              self._active, self._depth, room)
         foam_lo, foam_hi = self.foam_speed
         pixels = pygame.surfarray.pixels2d(surface)
         try:
-            shade(pixels, self._total, self._active, self.cell, self.threshold, foam_lo,
+            shade(pixels, self._total, self._depth[1], self._active, self.cell, self.threshold, foam_lo,
                   1.0 / max(foam_hi - foam_lo, 1e-9), self.lut(surface), self._run, 4 * threads)
         finally:
             del pixels                                         # unlocks the surface
 
 
 @numba.njit(parallel=True, fastmath=True, cache=True)
-def splat(pos, vel, to_cells, radius, weight, field, total, threshold, active):
+def splat(pos, vel, to_cells, radius, weight, field, total, threshold, active, depth, room):
     """Each thread splats a slab of particles into its private field[t] (0: density,
     1: speed·density), only over the particles' bounding box; the copies are summed into
-    ``total`` and ``active`` marks the cells whose corners can reach the threshold."""
+    ``total``, ``active`` marks the cells whose corners can reach the threshold, and
+    ``depth[1]`` is each water cell's distance to air in cells (``room``: the cell range where
+    air can be; beyond it is wall)."""
     threads, _, ny, nx = field.shape
     n = pos.shape[0]
     dim = pos.shape[1]
@@ -190,6 +202,46 @@ def splat(pos, vel, to_cells, radius, weight, field, total, threshold, active):
             m = max(max(total[0, cy, cx], total[0, cy, cx + 1]),
                     max(total[0, cy + 1, cx], total[0, cy + 1, cx + 1]))
             active[cy, cx] = m > threshold
+    chamfer_depth(total[0], threshold, by0, by1, bx0, bx1, room, depth[1])
+
+
+@numba.njit(fastmath=True, cache=True)
+def chamfer_depth(f, threshold, y0, y1, x0, x1, room, dist):
+    """Two-pass chamfer distance (1, √2) from each water cell to the nearest air cell, over
+    rows y0..y1 and columns x0..x1 (the splats' bounding box: air all round it). Cells outside
+    ``room`` are wall, never air. Works in a padded scratch copy so the passes need no bounds
+    checks; the result lands in dist[y0:y1+1, x0:x1+1]."""
+    big = 1e9
+    diag = 1.4142135
+    h = y1 - y0 + 3
+    w = x1 - x0 + 3
+    pad = np.empty((h, w))
+    for yy in range(h):
+        y = y0 - 1 + yy
+        row_in = room[2] <= y < room[3]
+        for xx in range(w):
+            x = x0 - 1 + xx
+            air_allowed = row_in and room[0] <= x < room[1]
+            inner = 0 < yy < h - 1 and 0 < xx < w - 1
+            air = air_allowed and (not inner or f[y, x] <= threshold)
+            pad[yy, xx] = 0.0 if air else big
+    for yy in range(1, h - 1):
+        for xx in range(1, w - 1):
+            d = pad[yy, xx]
+            if d != 0.0:
+                d = min(d, pad[yy - 1, xx] + 1.0, pad[yy, xx - 1] + 1.0)
+                d = min(d, pad[yy - 1, xx - 1] + diag, pad[yy - 1, xx + 1] + diag)
+                pad[yy, xx] = d
+    for yy in range(h - 2, 0, -1):
+        for xx in range(w - 2, 0, -1):
+            d = pad[yy, xx]
+            if d != 0.0:
+                d = min(d, pad[yy + 1, xx] + 1.0, pad[yy, xx + 1] + 1.0)
+                d = min(d, pad[yy + 1, xx + 1] + diag, pad[yy + 1, xx - 1] + diag)
+                pad[yy, xx] = d
+    for yy in range(1, h - 1):
+        for xx in range(1, w - 1):
+            dist[y0 - 1 + yy, x0 - 1 + xx] = pad[yy, xx]
 
 
 @numba.njit(inline="always", cache=True)
@@ -200,14 +252,15 @@ def pixel_start(c, cell):
 
 
 @numba.njit(parallel=True, fastmath=True, cache=True)
-def shade(pixels, total, active, cell, threshold, foam_lo, foam_scale, lut, run, strips):
+def shade(pixels, total, depth, active, cell, threshold, foam_lo, foam_scale, lut, run, strips):
     """Bilinear field → threshold → colour LUT, written into pixels[x, y]. Each thread takes
-    vertical strips of whole field cells, rows top to bottom (``run`` counts the water pixels
-    above in each column: the depth below the free surface)."""
+    vertical strips of whole field cells, rows top to bottom; ``run`` counts the water pixels
+    just above in each column (the rim), ``depth`` (cells) sets the tint below it."""
     w, h = pixels.shape
     ncx = int((w - 0.5) / cell - 0.5) + 1      # bilinear cells that pixels fall in
     depth_max = lut.shape[0] - 1
     foam_max = lut.shape[1] - 1
+    rim = RIM_PX
     inv = 1.0 / cell
     per = (ncx + strips - 1) // strips
     for s in numba.prange(strips):
@@ -234,6 +287,10 @@ def shade(pixels, total, active, cell, threshold, foam_lo, foam_scale, lut, run,
                 s01 = total[1, cy, c + 1]
                 s10 = total[1, cy + 1, c]
                 s11 = total[1, cy + 1, c + 1]
+                d00 = depth[cy, c]
+                d01 = depth[cy, c + 1]
+                d10 = depth[cy + 1, c]
+                d11 = depth[cy + 1, c + 1]
                 for x in range(xa, xb):
                     tx = (x + 0.5) * inv - 0.5 - c
                     a = t00 + tx * (t01 - t00)
@@ -246,5 +303,11 @@ def shade(pixels, total, active, cell, threshold, foam_lo, foam_scale, lut, run,
                     sb = s10 + tx * (s11 - s10)
                     v = (sa + ty * (sb - sa)) / f
                     foam = int(min(max((v - foam_lo) * foam_scale, 0.0), 1.0) * foam_max)
-                    pixels[x, y] = lut[min(run[x], depth_max), foam]
+                    if run[x] < rim:
+                        level = run[x]
+                    else:
+                        da = d00 + tx * (d01 - d00)
+                        db = d10 + tx * (d11 - d10)
+                        level = max(int((da + ty * (db - da) - 0.5) * cell), rim)
+                    pixels[x, y] = lut[min(level, depth_max), foam]
                     run[x] += 1

@@ -1,0 +1,117 @@
+"""Metaball renderer: pixel checks on headless surfaces."""
+import numpy as np
+import pygame
+import pytest
+
+from demo.render import FOAM, Camera, MetaballRenderer
+
+BG = (10, 10, 10)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def display():
+    pygame.display.init()
+    pygame.display.set_mode((8, 8))
+    yield
+
+
+def block(lo, hi, spacing):
+    xs = np.arange(lo[0] + spacing / 2, hi[0], spacing)
+    ys = np.arange(lo[1] + spacing / 2, hi[1], spacing)
+    return np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
+
+
+def render(positions, velocities, size=(400, 300), spacing=0.05, tank=False):
+    surface = pygame.Surface(size, depth=32)
+    surface.fill(BG)
+    camera = Camera.fit((0.0, 0.0), (2.0, 1.5), size, margin=0)
+    container = camera.rect((0.0, 0.0), (2.0, 1.5)) if tank else None
+    MetaballRenderer().draw(surface, positions, velocities, camera, spacing, container)
+    return surface, camera
+
+
+def water_mask(surface):
+    rgb = pygame.surfarray.array3d(surface)          # (w, h, 3)
+    return np.any(rgb != BG, axis=2)
+
+
+def components(mask):
+    """Number of 4-connected regions of True pixels (flood fill)."""
+    seen = np.zeros_like(mask)
+    count = 0
+    w, h = mask.shape
+    for x0, y0 in zip(*np.nonzero(mask)):
+        if seen[x0, y0]:
+            continue
+        count += 1
+        stack = [(x0, y0)]
+        seen[x0, y0] = True
+        while stack:
+            x, y = stack.pop()
+            for a, b in ((x + 1, y), (x - 1, y), (x, y + 1), (x, y - 1)):
+                if 0 <= a < w and 0 <= b < h and mask[a, b] and not seen[a, b]:
+                    seen[a, b] = True
+                    stack.append((a, b))
+    return count
+
+
+@pytest.mark.parametrize("spacing", [0.05, 0.02])
+def test_a_block_is_one_connected_body_with_no_holes_and_nothing_outside(spacing):
+    lo, hi = (0.5, 0.3), (1.4, 0.9)
+    pts = block(lo, hi, spacing)
+    surface, camera = render(pts, np.zeros_like(pts), spacing=spacing)
+    mask = water_mask(surface)
+    assert components(mask) == 1
+    rect = camera.rect(lo, hi)
+    s_px = int(np.ceil(spacing * camera.scale))
+    inner = rect.inflate(-2 * s_px, -2 * s_px)                            # corners are rounded
+    assert mask[inner.left:inner.right, inner.top:inner.bottom].all()      # no holes
+    reach = int(np.ceil(spacing * camera.scale)) + 2                       # outline within a spacing
+    outer = rect.inflate(2 * reach, 2 * reach)
+    outside = mask.copy()
+    outside[outer.left:outer.right, outer.top:outer.bottom] = False
+    assert not outside.any()
+    rgb = pygame.surfarray.array3d(surface)
+    assert np.all(rgb[~mask] == BG)                                         # background elsewhere
+
+
+def test_fast_particles_get_the_foam_colour():
+    pts = block((0.5, 0.3), (1.4, 0.9), 0.05)
+    still, camera = render(pts, np.zeros_like(pts))
+    fast, _ = render(pts, np.tile([20.0, 0.0], (len(pts), 1)))
+    centre = camera.to_screen([[0.95, 0.6]])[0].astype(int)
+    foam = np.array(fast.get_at(tuple(centre))[:3])
+    water = np.array(still.get_at(tuple(centre))[:3])
+    assert np.abs(foam - FOAM).max() <= 3
+    assert np.abs(water - FOAM).max() > 60
+
+
+def test_deeper_water_is_darker_and_walls_are_not_air():
+    """A pool filling a tank: dark at the bottom (the floor and walls are solid), light at the
+    surface; a free-standing thin column stays light all the way down."""
+    pool = block((0.0, 0.0), (2.0, 1.0), 0.05)
+    surface, camera = render(pool, np.zeros_like(pool), tank=True)
+    colour = lambda x, y: np.array(surface.get_at(tuple(camera.to_screen([[x, y]])[0].astype(int)))[:3])  # noqa: E731
+    assert colour(1.0, 0.03).sum() < colour(1.0, 0.97).sum() - 150
+    assert colour(0.02, 0.1).sum() < colour(1.0, 0.97).sum() - 150
+    sheet = block((1.0, 0.0), (1.1, 1.4), 0.05)
+    surface, camera = render(sheet, np.zeros_like(sheet), tank=True)
+    assert colour(1.05, 0.2).sum() > colour(1.05, 1.35).sum() - 60
+
+
+def test_camera_round_trips_and_fits_the_domain():
+    camera = Camera.fit((0.0, 0.0), (4.0, 3.0), (1280, 720), margin=10, top=40)
+    rect = camera.rect((0.0, 0.0), (4.0, 3.0))
+    assert rect.top >= 40 and rect.bottom <= 720 and rect.left >= 0 and rect.right <= 1280
+    np.testing.assert_allclose(camera.to_world(*camera.to_screen([[1.5, 2.5]])[0]), [1.5, 2.5])
+
+
+def test_other_pixel_formats_and_empty_input_work():
+    surface = pygame.Surface((100, 80), depth=16)
+    surface.fill(BG)
+    camera = Camera.fit((0.0, 0.0), (2.0, 1.5), (100, 80))
+    r = MetaballRenderer()
+    r.draw(surface, np.zeros((0, 2)), np.zeros((0, 2)), camera, 0.05)
+    pts = block((0.5, 0.3), (1.4, 0.9), 0.05)
+    r.draw(surface, pts, np.zeros_like(pts), camera, 0.05)
+    assert surface.get_at(tuple(camera.to_screen([[0.95, 0.6]])[0].astype(int)))[:3] != BG
