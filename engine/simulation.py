@@ -118,8 +118,9 @@ class Simulation:
         self._grid = CellGrid(origin, 1.0 / h, dims, np.zeros(cells + 1, np.int64),
                               np.zeros(cells, np.int64), np.zeros(0, np.int64),
                               np.zeros(0, np.int64))
-        stride = int(1.5 * (math.pi * (h / spacing) ** 2 if dim == 2
-                            else 4.0 / 3.0 * math.pi * (h / spacing) ** 3)) + 8
+        # neighbours at rest, plus room for some compression (lists grow when they must)
+        stride = int(1.2 * (math.pi * (h / spacing) ** 2 if dim == 2
+                            else 4.0 / 3.0 * math.pi * (h / spacing) ** 3)) + 4
         self._neighbours = FluidNeighbours(np.zeros((0, stride), np.int32), np.zeros(0, np.int32))
         self._boundary_neighbours = BoundaryNeighbours(np.zeros((0, stride), np.int32),
                                                        np.zeros(0, np.int32))
