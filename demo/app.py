@@ -83,7 +83,8 @@ class DemoApp:
     """Owns the window, the simulation of the current scene, the renderer and the stirrer."""
 
     def __init__(self, scene=0, size=(1280, 720), overrides=None, stir_path=None):
-        pygame.init()
+        pygame.display.init()          # no mixer: the demo makes no sound
+        pygame.font.init()
         pygame.display.set_caption("Flot — stir the water")
         self.screen = pygame.display.set_mode(size, pygame.RESIZABLE)
         self.renderer = MetaballRenderer()
