@@ -41,6 +41,7 @@ class Kernel:
     spiky_grad: float
     viscosity_laplacian: float
     gradient_normalisation: float = 1.0
+    dim: int = 2
 
 
 @dataclass(eq=False)
@@ -104,6 +105,7 @@ class StepControl:
     the cap on substeps per frame. ``max_speed`` is kept up to date by Integrate."""
     cfl: float = 0.15
     max_substeps: int = 1000
+    max_dt: float = float("inf")
     max_speed: float = 0.0
 
 

@@ -8,7 +8,7 @@ import numpy as np
 from .kernels import constants, density_constant
 
 
-def _lattice(spacing, h, dim):
+def lattice_sites(spacing, h, dim):
     """Offsets (K, dim) and distances (K,) of the lattice sites within reach of one site."""
     reach = int(math.ceil(h / spacing))
     axis = np.arange(-reach, reach + 1) * spacing
@@ -20,7 +20,7 @@ def _lattice(spacing, h, dim):
 def lattice_kernel_sum(spacing: float, h: float, dim: int, density_code: int = 0) -> float:
     """Σ W over an infinite cubic lattice of the given spacing, seen from one site, for the
     density kernel ``density_code`` (engine.kernels.DENSITY_KERNELS)."""
-    _, r = _lattice(spacing, h, dim)
+    _, r = lattice_sites(spacing, h, dim)
     r2 = r * r
     if density_code == 0:
         t = np.clip(h - np.sqrt(r2), 0.0, None)
@@ -37,7 +37,7 @@ def spiky_gradient_normalisation(spacing: float, h: float, dim: int, density_cod
     times the hydrostatic pressure to hold water up. Dividing the gradient constant by γ (a
     constant kernel-gradient correction, the lattice case of Bonet & Lok 1999) makes a pool's
     pressure ρ0·g·depth. A constant factor keeps the force conservative."""
-    offsets, r = _lattice(spacing, h, dim)
+    offsets, r = lattice_sites(spacing, h, dim)
     inside = (r > 0) & (r < h)
     x, r = offsets[inside], r[inside]
     volume = 1.0 / lattice_kernel_sum(spacing, h, dim, density_code)

@@ -16,31 +16,34 @@ At most ``StepControl.max_substeps`` substeps run per frame: a frame that would 
 simulated in slow motion — its last substeps are not run, ``time`` advances only by what was
 integrated, and ``last_step.slow_motion`` says so. A hitch never means a bigger dt.
 """
+import math
 import time
 from typing import NamedTuple
 
 import esper
+import numpy as np
 
-from systems import REGISTRY
-from systems.integrate import max_speed
+from .components import WCSPH, Fluid, Gravity, Kernel, StepControl, Stirrer, Velocity
 
-from .components import WCSPH, Fluid, Kernel, StepControl, Stirrer, Velocity
-
+DIVERGENCE = "<divergence>"
 PRESSURE = "<pressure>"
 
 SUBSTEP = (
     "neighbour_grid",    # sort by cell, reorder, neighbour lists
     "density",           # summation density, walls included
-    PRESSURE,            # the solver's pressure systems (SOLVERS below)
+    DIVERGENCE,          # the solver's velocity-divergence systems, if any (SOLVERS below)
     "viscosity_force",   # explicit viscosity (bodies with a Viscosity component)
     "stir",              # the mouse's push/pull, only while a Stirrer entity exists
+    PRESSURE,            # the solver's pressure systems: they see the other forces
     "integrate",         # symplectic Euler + gravity
     "collision",         # walls: nobody leaves the box
 )
 
-# solver name -> the systems that take PRESSURE's place in SUBSTEP
+# solver name -> {slot: the systems that take the slot's place in SUBSTEP}
 SOLVERS = {
-    "wcsph": ("pressure_force",),
+    "wcsph": {PRESSURE: ("pressure_force",)},
+    "dfsph": {DIVERGENCE: ("dfsph_divergence",), PRESSURE: ("dfsph_pressure",)},
+    "pbf": {PRESSURE: ("pbf_constraints",)},
 }
 
 
@@ -62,9 +65,12 @@ class FluidProcessor(esper.Processor):
     """
 
     def __init__(self, solver: str, frame_dt: float = 1.0 / 60.0):
+        from systems import REGISTRY    # here, not at import: systems import engine
         self.solver = solver
         self.frame_dt = frame_dt
+        from systems.integrate import max_speed
         self.systems = [REGISTRY[name]() for name in substep_names(solver)]
+        self.max_speed = max_speed
         self.time = 0.0
         self.timings: dict[str, float] = {}
         self.last_step = StepInfo(0.0, 0.0, 0, False)
@@ -75,7 +81,7 @@ class FluidProcessor(esper.Processor):
         active = [s for s in self.systems if esper.get_components(*s.requires)]
         bodies = esper.get_components(Fluid, Kernel, StepControl, Velocity)
         for _, (fluid, _, control, vel) in bodies:
-            control.max_speed = max_speed(vel.data, fluid.count)
+            control.max_speed = self.max_speed(vel.data, fluid.count)
         totals = {s.name: 0.0 for s in active}
         remaining = float(frame_dt)
         simulated = 0.0
@@ -104,21 +110,40 @@ class FluidProcessor(esper.Processor):
 
 def substep_names(solver: str) -> list[str]:
     """The systems of one substep for ``solver``, in order."""
+    slots = SOLVERS[solver]
     names = []
     for name in SUBSTEP:
-        names.extend(SOLVERS[solver] if name == PRESSURE else (name,))
+        names.extend(slots.get(name, ()) if name in (DIVERGENCE, PRESSURE) else (name,))
     return names
 
 
+def solver_settings_class(solver: str):
+    """The settings component of ``solver``: the ``settings`` class attribute of the first of
+    its systems that names one (each solver's file defines its own)."""
+    from systems import REGISTRY
+    for names in SOLVERS[solver].values():
+        for name in names:
+            settings = getattr(REGISTRY[name], "settings", None)
+            if settings is not None:
+                return settings
+    return None
+
+
 def substep_limit(bodies) -> float:
-    """Largest stable dt over all fluid bodies: λ h / (c + |v|max); a stirrer's relaxation
-    rate s also needs dt ≤ 0.5 / s."""
+    """Largest stable dt over all fluid bodies: λ h / (c + |v|max), λ √(h / |g|) (a body at
+    rest must not fall more than a fraction of h in one step) and ``max_dt``; a stirrer's
+    relaxation rate s also needs dt ≤ 0.5 / s."""
     limit = float("inf")
     for _, stirrer in esper.get_component(Stirrer):
         limit = min(limit, 0.5 / stirrer.strength)
     for ent, (_, kernel, control, _) in bodies:
+        limit = min(limit, control.max_dt)
         eos = esper.try_component(ent, WCSPH)
         signal = (eos.sound_speed if eos is not None else 0.0) + control.max_speed
         if signal > 0.0:
             limit = min(limit, control.cfl * kernel.h / signal)
+        gravity = esper.try_component(ent, Gravity)
+        g = float(np.sqrt(gravity.vector @ gravity.vector)) if gravity is not None else 0.0
+        if g > 0.0:
+            limit = min(limit, control.cfl * math.sqrt(kernel.h / g))
     return limit

@@ -21,10 +21,8 @@ from .components import (WCSPH, Acceleration, BoundaryNeighbours, BoundaryPartic
 from .grid import grid_shape, sort_by_cell
 from .kernels import DENSITY_KERNELS, constants, density_constant
 from .materials import material as resolve_material
-from systems import REGISTRY
-from systems.stir import MODES as STIR_MODES
-
-from .schedule import SOLVERS, FluidProcessor, StepInfo
+from .presets import PRESETS, SOLVER_DEFAULTS
+from .schedule import SOLVERS, FluidProcessor, StepInfo, solver_settings_class
 
 STANDARD_GRAVITY = 9.81
 STATE_EQUATIONS = {"linear": 1.0, "tait": 7.0}
@@ -39,13 +37,19 @@ class Simulation:
     dim : 2 or 3.
     domain : box size per axis (metres), from the origin. Axis 1 (y) is up.
     spacing : particle spacing of blocks (m). The kernel support h defaults to 2 × spacing.
-    solver : pressure solver, a key of ``engine.schedule.SOLVERS`` ("wcsph").
+    solver : pressure solver, a key of ``engine.schedule.SOLVERS``: "wcsph" (default),
+        "dfsph" or "pbf".
+    preset : "fast", "balanced" or "accurate" (engine.presets): a solver with its settings;
+        any of solver, cfl, max_substeps, max_dt, solver_options given too overrides it.
     material : the body's fluid, a name of ``engine.materials.MATERIALS`` or a FluidMaterial.
     gravity : vector (m/s²); default 9.81 down axis 1.
-    cfl : λ in dt ≤ λ h / (c + |v|max), with h the support radius. 0.15 by default; WCSPH is
-        stable to about 0.2.
-    max_substeps : cap on substeps per frame (500 by default: a 1/60 s frame at h = 0.02 m
-        needs about 350 WCSPH substeps). Frames that need more run in slow motion.
+    cfl : λ in dt ≤ λ h / (c + |v|max), with h the support radius (c = 0 for DFSPH and PBF).
+        Defaults: WCSPH 0.15 (stable to about 0.2), DFSPH 0.4, PBF 0.5.
+    max_substeps : cap on substeps per frame (WCSPH 500: a 1/60 s frame at h = 0.02 m needs
+        about 350 WCSPH substeps; DFSPH 100; PBF 8). Frames that need more run in slow motion.
+    max_dt : largest substep (s); DFSPH and PBF default to 1/120.
+    solver_options : the solver's own settings, e.g. {"tolerance": 0.1} for DFSPH (percent
+        mean density error; see systems/dfsph.py) or {"iterations": 4} for PBF.
     state_equation : "linear" (p = c²(ρ − ρ0)) or "tait" (γ = 7).
     sound_speed : WCSPH sound speed c (m/s). Default: 10·√(2 g H) with H the height of the
         highest fluid above the floor (Monaghan's c ≥ 10 v_max for the fastest a fall from H
@@ -58,10 +62,11 @@ class Simulation:
     capacity : particle rows to reserve up front (they grow as needed anyway).
     """
 
-    def __init__(self, dim=2, domain=(4.0, 3.0), spacing=0.02, solver="wcsph", *, h=None,
-                 material="water", gravity=None, cfl=0.15, max_substeps=500,
-                 state_equation="linear", sound_speed=None, artificial_viscosity=0.02,
-                 restitution=0.0, friction=0.0, density_kernel="spiky", capacity=0):
+    def __init__(self, dim=2, domain=(4.0, 3.0), spacing=0.02, solver=None, *, preset=None,
+                 h=None, material="water", gravity=None, cfl=None, max_substeps=None,
+                 max_dt=None, state_equation="linear", sound_speed=None,
+                 artificial_viscosity=0.02, restitution=0.0, friction=0.0,
+                 density_kernel="spiky", solver_options=None, capacity=0):
         if dim not in (2, 3) or isinstance(dim, bool):
             raise ValueError(f"dim must be 2 or 3, got {dim!r}")
         box = checks.vector("domain", domain, dim)
@@ -73,7 +78,28 @@ class Simulation:
             raise ValueError(f"h ({h} m) must be at least the spacing ({spacing} m)")
         if np.any(box < 2.0 * spacing):
             raise ValueError(f"domain {box.tolist()} is smaller than two spacings ({spacing} m)")
+        chosen = {}
+        if preset is not None:
+            chosen = dict(PRESETS[checks.choice("preset", preset, PRESETS)])
+        solver = solver if solver is not None else chosen.get("solver", "wcsph")
         checks.choice("solver", solver, SOLVERS)
+        if chosen.get("solver", solver) != solver:   # another solver: the preset's knobs don't apply
+            chosen = {}
+        defaults = dict(SOLVER_DEFAULTS[solver], **{k: v for k, v in chosen.items() if k != "solver"})
+        cfl = defaults["cfl"] if cfl is None else cfl
+        max_substeps = defaults["max_substeps"] if max_substeps is None else max_substeps
+        max_dt = defaults["max_dt"] if max_dt is None else checks.number("max_dt", max_dt, positive=True)
+        options = dict(defaults.get("solver_options", {}))
+        if solver_options is not None:
+            if not isinstance(solver_options, dict):
+                raise TypeError(f"solver_options must be a dict, got {type(solver_options).__name__}")
+            options.update(solver_options)
+        settings = None
+        if solver != "wcsph":       # WCSPH's settings are this constructor's own arguments
+            settings = solver_settings_class(solver).from_options(**options)
+        elif options:
+            raise ValueError(f"wcsph takes no solver_options (got {sorted(options)}); its "
+                             "settings are sound_speed, state_equation, artificial_viscosity")
         body = resolve_material(material)
         g = np.zeros(dim)
         g[1] = -STANDARD_GRAVITY
@@ -94,6 +120,7 @@ class Simulation:
         self.spacing = spacing
         self.h = h
         self.solver = solver
+        self.preset = preset
         self._world = f"flot-{next(_world_ids)}"
         self._stirrer = self._stirrer_entity = None
         self._processor = FluidProcessor(solver)
@@ -101,12 +128,12 @@ class Simulation:
         k = constants(h, dim)
         gamma = spiky_gradient_normalisation(spacing, h, dim, density_code)
         self._kernel = Kernel(h, spacing, density_code, density_constant(density_code, h, dim),
-                              k.spiky_grad / gamma, k.viscosity_laplacian, gamma)
+                              k.spiky_grad / gamma, k.viscosity_laplacian, gamma, dim)
         self._material = body
         self._fluid = Fluid(dim=dim)
         self._domain = Domain(np.zeros(dim), box)
         self._gravity = Gravity(g)
-        self._control = StepControl(cfl=cfl, max_substeps=max_substeps)
+        self._control = StepControl(cfl=cfl, max_substeps=max_substeps, max_dt=max_dt)
         self._rest_mass = body.rest_density / lattice_kernel_sum(spacing, h, dim, density_code)
         self._arrays = dict(
             position=Position(np.zeros((0, dim))), velocity=Velocity(np.zeros((0, dim))),
@@ -137,6 +164,9 @@ class Simulation:
             if body.stiffness is not None:
                 self._eos.sound_speed = math.sqrt(body.stiffness)
             components.append(self._eos)
+        if settings is not None:
+            components.append(settings)
+        self._settings = settings if settings is not None else getattr(self, "_eos", None)
         with self._in_world():
             self._entity = esper.create_entity(*components)
             esper.add_processor(self._processor)
@@ -207,7 +237,8 @@ class Simulation:
         vel = np.zeros(self.dim) if velocity is None else checks.vector("velocity", velocity, self.dim)
         radius = checks.number("radius", radius, positive=True)
         strength = checks.number("strength", strength, positive=True)
-        checks.choice("mode", mode, STIR_MODES)
+        from systems.stir import MODES
+        checks.choice("mode", mode, MODES)
         if self._stirrer is None:
             self._stirrer = Stirrer(pos, vel, radius, strength, mode)
             with self._in_world():
@@ -230,6 +261,7 @@ class Simulation:
     def tick(self, name, dt=0.0):
         """Run the one system ``name`` (a key of systems.REGISTRY) once, in this simulation's
         world: for headless tests and tools that drive systems one at a time."""
+        from systems import REGISTRY
         checks.choice("system", name, REGISTRY)
         dt = checks.number("dt", dt, non_negative=True)
         with self._in_world():
@@ -263,6 +295,11 @@ class Simulation:
     material = property(lambda self: self._material)
     sound_speed = property(lambda self: self._eos.sound_speed if self.solver == "wcsph" else 0.0)
     processor = property(lambda self: self._processor, doc="The esper entry processor.")
+    solver_settings = property(lambda self: self._settings,
+                               doc="The solver's settings component (WCSPH, DFSPH or PBF).")
+    cfl = property(lambda self: self._control.cfl)
+    max_substeps = property(lambda self: self._control.max_substeps)
+    max_dt = property(lambda self: self._control.max_dt)
 
     @property
     def components(self):

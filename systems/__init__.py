@@ -10,8 +10,10 @@ import engine.runtime  # noqa: F401  (sets the OpenMP environment before numba l
 
 from .collision import Collision
 from .density import Density
+from .dfsph import DFSPHDivergence, DFSPHPressure
 from .integrate import Integrate
 from .neighbour_grid import NeighbourGrid
+from .pbf import PBFConstraints
 from .pressure_force import PressureForce
 from .stir import Stir
 from .viscosity_force import ViscosityForce
@@ -20,11 +22,14 @@ REGISTRY = {cls.name: cls for cls in (
     NeighbourGrid,
     Density,
     PressureForce,
+    DFSPHDivergence,
+    DFSPHPressure,
+    PBFConstraints,
     ViscosityForce,
     Stir,
     Integrate,
     Collision,
 )}
 
-__all__ = ["REGISTRY", "NeighbourGrid", "Density", "PressureForce", "ViscosityForce",
-           "Stir", "Integrate", "Collision"]
+__all__ = ["REGISTRY", "NeighbourGrid", "Density", "PressureForce", "DFSPHDivergence",
+           "DFSPHPressure", "PBFConstraints", "ViscosityForce", "Stir", "Integrate", "Collision"]

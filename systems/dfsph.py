@@ -1,0 +1,293 @@
+"""DFSPH: Divergence-Free SPH (Bender & Koschier 2015, "Divergence-free smoothed particle
+hydrodynamics", SCA; 2017, IEEE TVCG 23(3)) — the ``dfsph`` solver.
+
+Two Jacobi-style solves per substep, each iterated until its mean error is under tolerance:
+
+* ``dfsph_divergence`` (after Density): makes the velocity field divergence-free,
+  Dρᵢ/Dt = Σⱼ mⱼ (vᵢ − vⱼ)·∇Wᵢⱼ (+ walls) → 0, by velocity changes
+  Δvᵢ = −dt Σⱼ mⱼ (κᵢ/ρᵢ + κⱼ/ρⱼ) ∇Wᵢⱼ with κᵢ = (Dρᵢ/Dt / dt) αᵢ;
+* ``dfsph_pressure`` (after the non-pressure forces): makes the density predicted for the end
+  of the step, ρ*ᵢ = ρᵢ + dt Σⱼ mⱼ (v*ᵢ − v*ⱼ)·∇Wᵢⱼ, equal to ρ0, with κᵢ = (ρ*ᵢ − ρ0)/dt² αᵢ,
+  and hands Integrate the pressure acceleration it found.
+
+αᵢ = ρᵢ / (|Σⱼ mⱼ∇Wᵢⱼ + Σ_b ρ0 V_b ∇Wᵢ_b|² + Σⱼ |mⱼ∇Wᵢⱼ|²) (B&K 2017, eq. 8). Walls act with
+the particle's own κ (Akinci et al. 2012, as in WCSPH). Only compression is corrected
+(ρ* ≥ ρ0, Dρ/Dt ≥ 0): a free surface is not pulled together. The errors that end the
+iterations are summed in a fixed order, so the result does not depend on the thread count.
+``sim.pressures`` holds pᵢ = κᵢ ρᵢ summed over the iterations: the pressure whose symmetric
+SPH force is the correction applied. Time step: CFL on velocity alone (no sound speed).
+"""
+import math
+from dataclasses import dataclass, field
+
+import esper
+import numba
+import numpy as np
+
+from engine import checks
+from engine.components import (Acceleration, BoundaryNeighbours, BoundaryParticles, Density,
+                               Fluid, FluidNeighbours, Gravity, Kernel, Mass, Material, Position,
+                               Pressure, Velocity)
+from engine.kernels import FASTMATH, separation, spiky_grad_factor
+
+
+@dataclass(eq=False)
+class DFSPH:
+    """Settings and per-step results of the DFSPH solver. Tolerances are mean errors in
+    percent: density (ρ*/ρ0 − 1) and divergence (dt·Dρ/Dt / ρ0)."""
+    tolerance: float = 0.1
+    max_iterations: int = 100
+    divergence_tolerance: float = 0.1
+    divergence_iterations: int = 50
+    min_iterations: int = 2
+    factor: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    kappa: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    kappa_sum: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    v_star: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    error: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    iterations: int = 0                 # of the last pressure solve
+    divergence_iterations_used: int = 0
+    density_error_pct: float = 0.0      # mean predicted density error after the last solve
+
+    OPTIONS = ("tolerance", "max_iterations", "divergence_tolerance", "divergence_iterations")
+
+    @classmethod
+    def from_options(cls, **options):
+        unknown = set(options) - set(cls.OPTIONS)
+        if unknown:
+            raise ValueError(f"unknown dfsph option(s) {sorted(unknown)}; known: {list(cls.OPTIONS)}")
+        s = cls()
+        for key in ("tolerance", "divergence_tolerance"):
+            if key in options:
+                setattr(s, key, checks.number(key, options[key], positive=True))
+        for key in ("max_iterations", "divergence_iterations"):
+            if key in options:
+                setattr(s, key, checks.integer(key, options[key], minimum=1))
+        return s
+
+    def fit(self, capacity, dim):
+        """Scratch arrays of at least ``capacity`` rows (grown, never shrunk)."""
+        if self.factor.shape[0] < capacity or self.v_star.shape[1] != dim:
+            self.factor = np.zeros(capacity)
+            self.kappa = np.zeros(capacity)
+            self.kappa_sum = np.zeros(capacity)
+            self.error = np.zeros(capacity)
+            self.v_star = np.zeros((capacity, dim))
+
+
+_SOLVER_COMPONENTS = (Fluid, DFSPH, Position, Velocity, Mass, Density, Pressure, Kernel, Material,
+                      FluidNeighbours, BoundaryParticles, BoundaryNeighbours)
+
+
+class DFSPHDivergence(esper.Processor):
+    """The divergence-free solve; also computes the factors αᵢ both solves use."""
+    name = "dfsph_divergence"
+    settings = DFSPH
+    requires = _SOLVER_COMPONENTS
+
+    def process(self, dt):
+        for _, (fluid, s, pos, vel, mass, rho, p, kernel, material, nbrs, boundary, bnbrs) in \
+                esper.get_components(*self.requires):
+            s.fit(fluid.capacity, pos.data.shape[1])
+            args = (pos.data, mass.data, fluid.count, nbrs.index, nbrs.count, boundary.position,
+                    boundary.volume, bnbrs.index, bnbrs.count, kernel.h, kernel.spiky_grad,
+                    material.rest_density)
+            compute_factors(*args, rho.data, s.factor)
+            if dt <= 0.0:
+                continue
+            s.divergence_iterations_used = solve(*args, rho.data, s.factor, vel.data, dt, 0, s.divergence_tolerance, 1,
+                                                 s.divergence_iterations, s.kappa, s.kappa_sum,
+                                                 s.error)
+
+
+class DFSPHPressure(esper.Processor):
+    """The constant-density solve on v* = v + dt (a + g); adds its acceleration to a."""
+    name = "dfsph_pressure"
+    requires = _SOLVER_COMPONENTS + (Acceleration, Gravity)
+
+    def process(self, dt):
+        for _, (fluid, s, pos, vel, mass, rho, p, kernel, material, nbrs, boundary, bnbrs, acc,
+                gravity) in esper.get_components(*self.requires):
+            s.fit(fluid.capacity, pos.data.shape[1])
+            n = fluid.count
+            if dt <= 0.0:
+                continue
+            predict_velocity(vel.data, acc.data, gravity.vector, n, dt, s.v_star)
+            s.iterations = solve(pos.data, mass.data, n, nbrs.index, nbrs.count, boundary.position,
+                                 boundary.volume, bnbrs.index, bnbrs.count, kernel.h,
+                                 kernel.spiky_grad, material.rest_density, rho.data, s.factor,
+                                 s.v_star, dt, 1, s.tolerance, s.min_iterations,
+                                 s.max_iterations, s.kappa, s.kappa_sum, s.error)
+            s.density_error_pct = finish(vel.data, acc.data, gravity.vector, rho.data,
+                                         s.kappa_sum, s.error, n, dt, s.v_star, p.data)
+
+
+@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+def compute_factors(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad,
+                    rest_density, rho, factor):
+    dim = pos.shape[1]
+    for i in numba.prange(n):
+        sx = 0.0
+        sy = 0.0
+        sz = 0.0
+        squares = 0.0
+        for k in range(count[i]):
+            j = index[i, k]
+            if j == i:
+                continue
+            dx, dy, dz, r2 = separation(pos, i, pos, j)
+            if r2 <= 0.0:
+                continue
+            g = mass[j] * spiky_grad_factor(math.sqrt(r2), h, c_grad)
+            sx += g * dx
+            sy += g * dy
+            sz += g * dz
+            squares += g * g * r2
+        for k in range(b_count[i]):
+            b = b_index[i, k]
+            dx, dy, dz, r2 = separation(pos, i, b_pos, b)
+            if r2 <= 0.0:
+                continue
+            g = rest_density * b_volume[b] * spiky_grad_factor(math.sqrt(r2), h, c_grad)
+            sx += g * dx
+            sy += g * dy
+            sz += g * dz
+        denominator = sx * sx + sy * sy + (sz * sz if dim == 3 else 0.0) + squares
+        factor[i] = rho[i] / denominator if denominator > 1e-9 else 0.0
+
+
+@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+def predict_velocity(vel, acc, gravity, n, dt, v_star):
+    dim = vel.shape[1]
+    for i in numba.prange(n):
+        for d in range(dim):
+            v_star[i, d] = vel[i, d] + dt * (acc[i, d] + gravity[d])
+
+
+@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+def _source(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad,
+            rest_density, rho, factor, vel, dt, density_mode, kappa, error):
+    """Per particle: the error to remove (density: max(ρ* − ρ0, 0); divergence:
+    max(Dρ/Dt, 0)·dt) in units of ρ0, and the κ that removes it."""
+    dim = pos.shape[1]
+    for i in numba.prange(n):
+        div = 0.0
+        for k in range(count[i]):
+            j = index[i, k]
+            if j == i:
+                continue
+            dx, dy, dz, r2 = separation(pos, i, pos, j)
+            if r2 <= 0.0:
+                continue
+            g = mass[j] * spiky_grad_factor(math.sqrt(r2), h, c_grad)
+            dv = (vel[i, 0] - vel[j, 0]) * dx + (vel[i, 1] - vel[j, 1]) * dy
+            if dim == 3:
+                dv += (vel[i, 2] - vel[j, 2]) * dz
+            div += g * dv
+        for k in range(b_count[i]):
+            b = b_index[i, k]
+            dx, dy, dz, r2 = separation(pos, i, b_pos, b)
+            if r2 <= 0.0:
+                continue
+            g = rest_density * b_volume[b] * spiky_grad_factor(math.sqrt(r2), h, c_grad)
+            dv = vel[i, 0] * dx + vel[i, 1] * dy
+            if dim == 3:
+                dv += vel[i, 2] * dz
+            div += g * dv
+        if density_mode == 1:
+            e = max(rho[i] + dt * div - rest_density, 0.0)      # ρ* − ρ0
+            kappa[i] = e / (dt * dt) * factor[i]
+        else:
+            e = max(div, 0.0) * dt                                # Dρ/Dt · dt
+            kappa[i] = e / (dt * dt) * factor[i]
+        error[i] = e / rest_density
+
+
+@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+def _correct(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad,
+             rest_density, rho, kappa, vel, dt):
+    """vᵢ −= dt [Σⱼ mⱼ (κᵢ/ρᵢ + κⱼ/ρⱼ) ∇Wᵢⱼ + Σ_b ρ0 V_b κᵢ/ρᵢ ∇Wᵢ_b]. Gather form: reads κ,
+    writes only row i (velocities of neighbours are not read)."""
+    dim = pos.shape[1]
+    for i in numba.prange(n):
+        ki = kappa[i] / rho[i]
+        ax = 0.0
+        ay = 0.0
+        az = 0.0
+        for k in range(count[i]):
+            j = index[i, k]
+            if j == i:
+                continue
+            dx, dy, dz, r2 = separation(pos, i, pos, j)
+            if r2 <= 0.0:
+                continue
+            g = mass[j] * (ki + kappa[j] / rho[j]) * spiky_grad_factor(math.sqrt(r2), h, c_grad)
+            ax += g * dx
+            ay += g * dy
+            az += g * dz
+        for k in range(b_count[i]):
+            b = b_index[i, k]
+            dx, dy, dz, r2 = separation(pos, i, b_pos, b)
+            if r2 <= 0.0:
+                continue
+            g = rest_density * b_volume[b] * ki * spiky_grad_factor(math.sqrt(r2), h, c_grad)
+            ax += g * dx
+            ay += g * dy
+            az += g * dz
+        vel[i, 0] -= dt * ax
+        vel[i, 1] -= dt * ay
+        if dim == 3:
+            vel[i, 2] -= dt * az
+
+
+@numba.njit(cache=True)
+def _mean(values, n):
+    """Mean of values[:n], summed in row order (fixed, whatever the thread count)."""
+    total = 0.0
+    for i in range(n):
+        total += values[i]
+    return total / n if n > 0 else 0.0
+
+
+@numba.njit(parallel=True, cache=True)
+def _accumulate(kappa_sum, kappa, n, reset):
+    for i in numba.prange(n):
+        kappa_sum[i] = kappa[i] if reset else kappa_sum[i] + kappa[i]
+
+
+def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad, rest_density,
+          rho, factor, vel, dt, density_mode, tolerance_pct, min_iterations,
+          max_iterations, kappa, kappa_sum, error):
+    """Jacobi iterations on ``vel`` until the mean error ≤ tolerance (percent); returns the
+    number of iterations. ``kappa_sum`` collects κ over the iterations."""
+    args = (pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad, rest_density,
+            rho)
+    tolerance = 0.01 * tolerance_pct
+    iterations = 0
+    while iterations < max_iterations:
+        _source(*args, factor, vel, dt, density_mode, kappa, error)
+        if iterations >= min_iterations and _mean(error, n) <= tolerance:
+            break
+        _correct(*args, kappa, vel, dt)
+        _accumulate(kappa_sum, kappa, n, iterations == 0)
+        iterations += 1
+    if iterations == 0:
+        kappa_sum[:n] = 0.0
+    return iterations
+
+
+@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+def _finish(vel, acc, gravity, rho, kappa_sum, n, dt, v_star, pressure):
+    dim = vel.shape[1]
+    for i in numba.prange(n):
+        for d in range(dim):
+            # Integrate will do v += dt (a + g): make that land on v*
+            acc[i, d] = (v_star[i, d] - vel[i, d]) / dt - gravity[d]
+        pressure[i] = kappa_sum[i] * rho[i]
+
+
+def finish(vel, acc, gravity, rho, kappa_sum, error, n, dt, v_star, pressure):
+    """Hand the solved velocity to Integrate as an acceleration; return the final mean
+    density error in percent."""
+    _finish(vel, acc, gravity, rho, kappa_sum, n, dt, v_star, pressure)
+    return 100.0 * _mean(error, n)
