@@ -5,8 +5,9 @@
     sim.step(1 / 60)
 """
 from . import runtime  # noqa: F401  (first: sets the OpenMP environment before numba starts)
-from . import materials, scenes
+from . import materials, measures, presets, scenes
 from .schedule import StepInfo
 from .simulation import Simulation, embed
 
-__all__ = ["Simulation", "embed", "scenes", "materials", "StepInfo", "runtime"]
+__all__ = ["Simulation", "embed", "scenes", "materials", "measures", "presets", "StepInfo",
+           "runtime"]

@@ -65,6 +65,14 @@ def gather_rows(src, order, n, dst):
 
 
 @numba.njit(parallel=True, cache=True)
+def scatter_rows(src, order, n, dst):
+    """dst[order[k]] = src[k] for k < n: undoes gather_rows (a permutation, so every row is
+    written exactly once: no races)."""
+    for k in numba.prange(n):
+        dst[order[k]] = src[k]
+
+
+@numba.njit(parallel=True, cache=True)
 def build_neighbour_lists(pos, n, other, other_start, origin, inv_cell, dims, h2, index, count):
     """For each of the n rows of ``pos``, the rows j of ``other`` (sorted by cell, cells given by
     ``other_start``) with |x_i − x_j|² < h², in cell order. Returns the largest count: when it

@@ -33,6 +33,7 @@ SUBSTEP = (
     "density",           # summation density, walls included
     DIVERGENCE,          # the solver's velocity-divergence systems, if any (SOLVERS below)
     "viscosity_force",   # explicit viscosity (bodies with a Viscosity component)
+    "xsph",              # velocity smoothing (bodies with an XSPH component)
     "stir",              # the mouse's push/pull, only while a Stirrer entity exists
     PRESSURE,            # the solver's pressure systems: they see the other forces
     "integrate",         # symplectic Euler + gravity

@@ -59,6 +59,8 @@ class Simulation:
     restitution, friction : wall collision response (see systems.collision).
     density_kernel : "spiky" (default, consistent with the spiky pressure gradient) or "poly6"
         (Müller et al. 2003's choice; measured unstable in confined water, see engine.kernels).
+    xsph : XSPH velocity smoothing strength c (systems/xsph.py); default 0.02 for DFSPH and
+        PBF, 0 (off: WCSPH has artificial viscosity) for WCSPH.
     capacity : particle rows to reserve up front (they grow as needed anyway).
     """
 
@@ -66,7 +68,7 @@ class Simulation:
                  h=None, material="water", gravity=None, cfl=None, max_substeps=None,
                  max_dt=None, state_equation="linear", sound_speed=None,
                  artificial_viscosity=0.02, restitution=0.0, friction=0.0,
-                 density_kernel="spiky", solver_options=None, capacity=0):
+                 density_kernel="spiky", solver_options=None, xsph=None, capacity=0):
         if dim not in (2, 3) or isinstance(dim, bool):
             raise ValueError(f"dim must be 2 or 3, got {dim!r}")
         box = checks.vector("domain", domain, dim)
@@ -166,6 +168,12 @@ class Simulation:
             components.append(self._eos)
         if settings is not None:
             components.append(settings)
+        if xsph is None:
+            xsph = 0.0 if solver == "wcsph" else 0.02
+        xsph = checks.number("xsph", xsph, non_negative=True)
+        if xsph > 0.0:
+            from systems.xsph import XSPH
+            components.append(XSPH(xsph))
         self._settings = settings if settings is not None else getattr(self, "_eos", None)
         with self._in_world():
             self._entity = esper.create_entity(*components)

@@ -17,6 +17,7 @@ from .pbf import PBFConstraints
 from .pressure_force import PressureForce
 from .stir import Stir
 from .viscosity_force import ViscosityForce
+from .xsph import XSPHSmoothing
 
 REGISTRY = {cls.name: cls for cls in (
     NeighbourGrid,
@@ -26,10 +27,11 @@ REGISTRY = {cls.name: cls for cls in (
     DFSPHPressure,
     PBFConstraints,
     ViscosityForce,
+    XSPHSmoothing,
     Stir,
     Integrate,
     Collision,
 )}
 
 __all__ = ["REGISTRY", "NeighbourGrid", "Density", "PressureForce", "DFSPHDivergence",
-           "DFSPHPressure", "PBFConstraints", "ViscosityForce", "Stir", "Integrate", "Collision"]
+           "DFSPHPressure", "PBFConstraints", "ViscosityForce", "XSPHSmoothing", "Stir", "Integrate", "Collision"]

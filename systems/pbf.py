@@ -13,9 +13,12 @@ mean the same at any resolution: ε = relaxation·D0 (1 halves each Jacobi step,
 symmetric λᵢ + λⱼ otherwise applies twice) and s_corr acts like a constraint error of
 k (W/W(Δq))ⁿ.
 
+(each Δx capped at h/10 per iteration, so a squeezed corner cannot fire a particle off),
 then hand Integrate the acceleration that lands it on the corrected x* (so v = Δx/dt, as PBF
-sets it) plus XSPH viscosity c Σⱼ (mⱼ/ρⱼ)(vⱼ − vᵢ) Wᵢⱼ / dt (eq. 17). Neighbour lists are
-those of xᵢ: a particle moves well under h per substep at the CFL limits used.
+sets it). PBF's XSPH viscosity (eq. 17) is the xsph system, which PBF bodies get by default.
+As in the paper, the neighbours are searched again on x* (the grid's counting sort and list
+builder, on a sorted copy): at game time steps a particle moves a good part of h per substep,
+and lists from xᵢ then miss pairs — measured here, that let a dam break explode.
 ``sim.pressures`` holds the pressure the corrections imply: with Δxᵢ ≈ −dt² Σⱼ mⱼ (pᵢ/ρᵢ² +
 pⱼ/ρⱼ²) ∇Wᵢⱼ for the λ part, pᵢ = −λᵢ ρᵢ² / (ρ0 dt²) (λ summed over the iterations).
 """
@@ -27,9 +30,11 @@ import numba
 import numpy as np
 
 from engine import checks
-from engine.components import (Acceleration, BoundaryNeighbours, BoundaryParticles, Density,
-                               Domain, Fluid, FluidNeighbours, Gravity, Kernel, Mass, Material,
-                               Position, Pressure, Velocity)
+from engine.components import (Acceleration, BoundaryNeighbours, BoundaryParticles, CellGrid,
+                               Density, Domain, Fluid, FluidNeighbours, Gravity, Kernel, Mass,
+                               Material, Position, Pressure, Velocity)
+from engine.grid import gather_rows, scatter_rows, sort_by_cell
+from systems.neighbour_grid import fill_lists
 from engine.kernels import FASTMATH, density_w, separation, spiky_grad_factor
 from engine.lattice import lattice_sites, lattice_kernel_sum
 
@@ -40,7 +45,6 @@ class PBF:
     iterations: int = 4
     relaxation: float = 1.0         # ε of eq. 11 in units of the rest lattice's D0
     tensile_k: float = 0.1
-    xsph: float = 0.01
     x_star: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     x_start: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     lam: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -48,8 +52,16 @@ class PBF:
     rho_star: np.ndarray = field(default_factory=lambda: np.zeros(0))
     density_error_pct: float = 0.0
     stiffness_scale: float = 0.0    # D0, set on first use
+    order: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    cell: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    start: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    fill: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    sorted_x: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    sorted_mass: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    neighbours: FluidNeighbours = None
+    boundary_neighbours: BoundaryNeighbours = None
 
-    OPTIONS = ("iterations", "relaxation", "tensile_k", "xsph")
+    OPTIONS = ("iterations", "relaxation", "tensile_k")
 
     @classmethod
     def from_options(cls, **options):
@@ -59,52 +71,72 @@ class PBF:
         s = cls()
         if "iterations" in options:
             s.iterations = checks.integer("iterations", options["iterations"], minimum=1)
-        for key in ("relaxation", "tensile_k", "xsph"):
+        for key in ("relaxation", "tensile_k"):
             if key in options:
                 setattr(s, key, checks.number(key, options[key], non_negative=True))
         return s
 
-    def fit(self, capacity, dim):
+    def fit(self, capacity, dim, cells, stride):
         if self.lam.shape[0] < capacity or self.x_star.shape[1] != dim:
             self.x_star = np.zeros((capacity, dim))
             self.x_start = np.zeros((capacity, dim))
+            self.sorted_x = np.zeros((capacity, dim))
             self.lam = np.zeros(capacity)
             self.lam_sum = np.zeros(capacity)
             self.rho_star = np.zeros(capacity)
+            self.sorted_mass = np.zeros(capacity)
+            self.order = np.zeros(capacity, np.int64)
+            self.cell = np.zeros(capacity, np.int64)
+            self.neighbours = FluidNeighbours(np.zeros((capacity, stride), np.int32),
+                                              np.zeros(capacity, np.int32))
+            self.boundary_neighbours = BoundaryNeighbours(np.zeros((capacity, stride), np.int32),
+                                                          np.zeros(capacity, np.int32))
+        if self.start.shape[0] != cells + 1:
+            self.start = np.zeros(cells + 1, np.int64)
+            self.fill = np.zeros(cells, np.int64)
 
 
 class PBFConstraints(esper.Processor):
     name = "pbf_constraints"
     settings = PBF
     requires = (Fluid, PBF, Position, Velocity, Mass, Density, Pressure, Acceleration, Gravity,
-                Kernel, Material, Domain, FluidNeighbours, BoundaryParticles, BoundaryNeighbours)
+                Kernel, Material, Domain, CellGrid, FluidNeighbours, BoundaryParticles)
 
     def process(self, dt):
-        for _, (fluid, s, pos, vel, mass, rho, p, acc, gravity, kernel, material, domain, nbrs,
-                boundary, bnbrs) in esper.get_components(*self.requires):
+        for _, (fluid, s, pos, vel, mass, rho, p, acc, gravity, kernel, material, domain, grid,
+                grid_nbrs, boundary) in esper.get_components(*self.requires):
             if dt <= 0.0:
                 continue
-            s.fit(fluid.capacity, pos.data.shape[1])
+            s.fit(fluid.capacity, pos.data.shape[1], grid.start.shape[0] - 1,
+                  grid_nbrs.index.shape[1])
             n = fluid.count
             predict_positions(pos.data, vel.data, acc.data, gravity.vector, n, dt, domain.lo,
                               domain.hi, s.x_star, s.x_start)
+            # neighbours of the predicted positions, on a copy sorted by cell
+            sort_by_cell(s.x_star, n, grid.origin, grid.inv_cell, grid.dims, s.start, s.fill,
+                         s.cell, s.order)
+            gather_rows(s.x_star, s.order, n, s.sorted_x)
+            gather_rows(mass.data, s.order, n, s.sorted_mass)
+            h2 = kernel.h * kernel.h
+            fill_lists(s.sorted_x, n, s.sorted_x, s.start, grid, h2, s.neighbours)
+            fill_lists(s.sorted_x, n, boundary.position, boundary.start, grid, h2,
+                       s.boundary_neighbours)
+            nbrs, bnbrs = s.neighbours, s.boundary_neighbours
             h = kernel.h
             if s.stiffness_scale <= 0.0:
                 s.stiffness_scale = rest_constraint_scale(kernel)
             eps = s.relaxation * s.stiffness_scale
             w_dq = density_w(kernel.density_code, (0.2 * h) ** 2, h, h * h)
-            args = (mass.data, n, nbrs.index, nbrs.count, boundary.position, boundary.volume,
+            args = (s.sorted_mass, n, nbrs.index, nbrs.count, boundary.position, boundary.volume,
                     bnbrs.index, bnbrs.count, h, kernel.density_code, kernel.density_constant,
                     kernel.spiky_grad, material.rest_density)
             for k in range(s.iterations):
-                constraint_lambdas(s.x_star, *args, eps, s.lam, s.lam_sum, s.rho_star, k == 0)
-                apply_corrections(s.x_star, *args, s.lam, s.tensile_k / s.stiffness_scale, w_dq,
+                constraint_lambdas(s.sorted_x, *args, eps, s.lam, s.lam_sum, s.rho_star, k == 0)
+                apply_corrections(s.sorted_x, *args, s.lam, s.tensile_k / s.stiffness_scale, w_dq,
                                   domain.lo, domain.hi)
-            s.density_error_pct = finish(pos.data, vel.data, mass.data, rho.data, s.x_star,
-                                         s.x_start, s.lam_sum, s.rho_star, acc.data,
-                                         nbrs.index, nbrs.count, h, kernel.density_code,
-                                         kernel.density_constant, material.rest_density,
-                                         s.xsph, n, dt, p.data)
+            scatter_rows(s.sorted_x, s.order, n, s.x_star)
+            s.density_error_pct = finish(s.x_star, s.x_start, s.lam_sum, s.rho_star, s.order,
+                                         acc.data, material.rest_density, n, dt, p.data)
 
 
 def rest_constraint_scale(kernel):
@@ -209,37 +241,30 @@ def apply_corrections(x, mass, n, index, count, b_pos, b_volume, b_index, b_coun
         delta[i, 1] = ay
         if dim == 3:
             delta[i, 2] = az
+    limit2 = (0.1 * h) ** 2       # no correction moves a particle more than h/10 at once
     for i in numba.prange(n):
+        d2 = 0.0
         for d in range(dim):
-            x[i, d] = min(max(x[i, d] + delta[i, d], lo[d]), hi[d])
+            d2 += delta[i, d] * delta[i, d]
+        scale = math.sqrt(limit2 / d2) if d2 > limit2 else 1.0
+        for d in range(dim):
+            x[i, d] = min(max(x[i, d] + scale * delta[i, d], lo[d]), hi[d])
 
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
-def _finish(pos, vel, mass, rho, x_star, x_start, lam_sum, rho_star, acc, index, count, h, code,
-            c_density, rest_density, xsph, n, dt, pressure, error):
-    h2 = h * h
-    dim = pos.shape[1]
+def _finish(x_star, x_start, lam_sum, rho_star, order, acc, rest_density, n, dt, pressure,
+            error):
+    """λ and ρ* are in sorted order (row k belongs to particle order[k]): gathered back by
+    scatter so every row is written once."""
+    dim = x_star.shape[1]
     for i in numba.prange(n):
-        sx = 0.0
-        sy = 0.0
-        sz = 0.0
-        for k in range(count[i]):
-            j = index[i, k]
-            if j == i:
-                continue
-            _, _, _, r2 = separation(pos, i, pos, j)
-            w = mass[j] / rho[j] * c_density * density_w(code, r2, h, h2)
-            sx += w * (vel[j, 0] - vel[i, 0])
-            sy += w * (vel[j, 1] - vel[i, 1])
-            if dim == 3:
-                sz += w * (vel[j, 2] - vel[i, 2])
-        acc[i, 0] += (x_star[i, 0] - x_start[i, 0]) / (dt * dt) + xsph * sx / dt
-        acc[i, 1] += (x_star[i, 1] - x_start[i, 1]) / (dt * dt) + xsph * sy / dt
-        if dim == 3:
-            acc[i, 2] += (x_star[i, 2] - x_start[i, 2]) / (dt * dt) + xsph * sz / dt
-        r = rho_star[i]
-        pressure[i] = -lam_sum[i] * r * r / (rest_density * dt * dt)
-        error[i] = max(r / rest_density - 1.0, 0.0)
+        for d in range(dim):
+            acc[i, d] += (x_star[i, d] - x_start[i, d]) / (dt * dt)
+    for k in numba.prange(n):
+        i = order[k]
+        r = rho_star[k]
+        pressure[i] = -lam_sum[k] * r * r / (rest_density * dt * dt)
+        error[k] = max(r / rest_density - 1.0, 0.0)
 
 
 @numba.njit(cache=True)
@@ -250,11 +275,9 @@ def _mean(values, n):
     return total / n if n > 0 else 0.0
 
 
-def finish(pos, vel, mass, rho, x_star, x_start, lam_sum, rho_star, acc, index, count, h, code,
-           c_density, rest_density, xsph, n, dt, pressure):
-    """Acceleration to the corrected x* plus XSPH; returns the mean density error (%) of the
-    last iteration's densities."""
+def finish(x_star, x_start, lam_sum, rho_star, order, acc, rest_density, n, dt, pressure):
+    """Acceleration that lands Integrate on the corrected x*; returns the mean density error
+    (%) of the last iteration's densities."""
     error = np.empty(n)
-    _finish(pos, vel, mass, rho, x_star, x_start, lam_sum, rho_star, acc, index, count, h, code,
-            c_density, rest_density, xsph, n, dt, pressure, error)
+    _finish(x_star, x_start, lam_sum, rho_star, order, acc, rest_density, n, dt, pressure, error)
     return 100.0 * _mean(error, n)

@@ -1,0 +1,62 @@
+"""XSPH: velocity smoothing (Monaghan 1989; PBF's viscosity, Macklin & Müller 2013 eq. 17).
+
+    vᵢ ← vᵢ + c Σⱼ (mⱼ/ρⱼ) (vⱼ − vᵢ) Wᵢⱼ          applied as aᵢ += that / dt
+
+It damps the particle-scale velocity noise that incompressible solvers leave (a still pool
+comes to rest) while keeping bulk motion; c ≈ 0.01–0.05. Runs only on bodies with an XSPH
+component: DFSPH and PBF bodies get one by default.
+"""
+from dataclasses import dataclass
+
+import esper
+import numba
+
+from engine.components import (Acceleration, Density, Fluid, FluidNeighbours, Kernel, Mass,
+                               Position, Velocity)
+from engine.kernels import FASTMATH, density_w, separation
+
+
+@dataclass(eq=False)
+class XSPH:
+    """XSPH strength c (dimensionless; 0 = off)."""
+    strength: float = 0.02
+
+
+class XSPHSmoothing(esper.Processor):
+    name = "xsph"
+    requires = (Fluid, XSPH, Position, Velocity, Mass, Density, Acceleration, Kernel,
+                FluidNeighbours)
+
+    def process(self, dt):
+        if dt <= 0.0:
+            return
+        for _, (fluid, xsph, pos, vel, mass, rho, acc, kernel, nbrs) in \
+                esper.get_components(*self.requires):
+            xsph_smoothing(pos.data, vel.data, mass.data, rho.data, fluid.count, nbrs.index,
+                           nbrs.count, kernel.h, kernel.density_code, kernel.density_constant,
+                           xsph.strength / dt, acc.data)
+
+
+@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+def xsph_smoothing(pos, vel, mass, rho, n, index, count, h, code, c_density, rate, acc):
+    h2 = h * h
+    dim = pos.shape[1]
+    for i in numba.prange(n):
+        sx = 0.0
+        sy = 0.0
+        sz = 0.0
+        for k in range(count[i]):
+            j = index[i, k]
+            if j == i:
+                continue
+            _, _, _, r2 = separation(pos, i, pos, j)
+            w = mass[j] / rho[j] * density_w(code, r2, h, h2)
+            sx += w * (vel[j, 0] - vel[i, 0])
+            sy += w * (vel[j, 1] - vel[i, 1])
+            if dim == 3:
+                sz += w * (vel[j, 2] - vel[i, 2])
+        s = rate * c_density
+        acc[i, 0] += s * sx
+        acc[i, 1] += s * sy
+        if dim == 3:
+            acc[i, 2] += s * sz

@@ -1,0 +1,143 @@
+"""Every pressure solver (each key of engine.schedule.SOLVERS, so a solver added later is
+tested too): a still pool stays at rest with hydrostatic pressure, a dam break stays behind
+Ritter's bound, and switching solver changes nothing else. DFSPH and PBF specifics below."""
+import numpy as np
+import pytest
+
+from conftest import brute_force_pairs
+from engine import Simulation, measures, presets, scenes
+from engine.components import BoundaryParticles, Kernel
+from engine.kernels import constants
+from engine.reference import dam_break_time_scale, ritter_front_bound
+from engine.schedule import SOLVERS
+
+ALL = sorted(SOLVERS)
+# how close each solver's still-pool pressure is to ρ0·g·depth (band means); a solver added
+# later is held to 10 %
+HYDROSTATIC_TOLERANCE = {"wcsph": 0.05, "dfsph": 0.1, "pbf": 0.15}
+
+
+@pytest.mark.parametrize("solver", ALL)
+def test_a_still_pool_stays_at_rest_with_hydrostatic_pressure(solver):
+    depth = 0.8
+    sim = scenes.pool_at_rest(width=1.0, depth=depth, spacing=0.05, solver=solver)
+    for _ in range(180):
+        sim.step(1 / 60)
+    start = sim.positions[np.argsort(sim.ids)]
+    com0 = start.mean(axis=0)
+    bands = [(0.2, 0.4), (0.4, 0.55), (0.55, 0.7)]    # clear of surface and floor layers
+    ratios = np.zeros(len(bands))
+    fastest = 0.0
+    for _ in range(60):
+        sim.step(1 / 60)
+        fastest = max(fastest, float(np.abs(sim.velocities).max()))
+        d = depth - sim.positions[:, 1]
+        for k, (a, b) in enumerate(bands):
+            inside = (d > a * depth) & (d < b * depth)
+            ratios[k] += sim.pressures[inside].mean() / (1000.0 * 9.81 * d[inside].mean()) / 60
+    end = sim.positions[np.argsort(sim.ids)]
+    np.testing.assert_allclose(ratios, 1.0, atol=HYDROSTATIC_TOLERANCE.get(solver, 0.1))
+    assert fastest < 0.2                                   # at rest: no splashing
+    assert np.abs(end.mean(axis=0) - com0).max() < 0.005   # no creeping of the body
+    assert np.ptp(end[end[:, 1] > end[:, 1].max() - 0.05, 1]) < 0.1   # surface stays flat
+
+
+@pytest.mark.parametrize("solver", ALL)
+def test_dam_break_front_stays_behind_ritters_bound(solver):
+    sim = scenes.dam_break(spacing=0.05, column_width=0.5, column_height=1.0, tank_width=2.0,
+                           tank_height=1.5, solver=solver)
+    scale = dam_break_time_scale(0.5)
+    while sim.time < 1.0 - 1e-9:
+        sim.step(1 / 60)
+        p = sim.positions
+        assert np.all(np.isfinite(p))
+        assert p[:, 0].max() / 0.5 <= ritter_front_bound(sim.time * scale)
+    assert measures.surge_front(sim, 0.5) > 2.0
+
+
+@pytest.mark.parametrize("solver", ALL)
+def test_switching_solver_changes_nothing_else(solver):
+    """Same particles, materials and walls; the only difference in the state is WCSPH's
+    hydrostatic start, which compresses the column's rows (by under a tenth of a spacing)."""
+    base = scenes.dam_break(spacing=0.1)
+    other = scenes.dam_break(spacing=0.1, solver=solver)
+    for name in ("velocities", "masses", "ids"):
+        np.testing.assert_array_equal(getattr(base, name), getattr(other, name))
+    np.testing.assert_array_equal(base.positions[:, 0], other.positions[:, 0])
+    np.testing.assert_allclose(base.positions, other.positions, atol=0.1 * base.spacing)
+    assert (base.h, base.spacing, base.rest_density, base.material) == \
+           (other.h, other.spacing, other.rest_density, other.material)
+    np.testing.assert_array_equal(base.gravity, other.gravity)
+    settings = type(other.solver_settings)
+    kinds = lambda sim: {type(c) for c in sim.components} - {type(sim.solver_settings)}  # noqa: E731
+    assert kinds(other) - kinds(base) <= {__import__("systems.xsph").xsph.XSPH}
+    assert settings.__name__.lower() == solver
+
+
+@pytest.mark.parametrize("tolerance", [1.0, 0.1])
+def test_dfsph_keeps_the_mean_density_error_within_its_tolerance_in_a_dam_break(tolerance):
+    sim = scenes.dam_break(spacing=0.05, solver="dfsph",
+                           solver_options=dict(tolerance=tolerance, max_iterations=200))
+    worst = 0.0
+    while sim.time < 1.0 - 1e-9:
+        sim.step(1 / 60)
+        s = sim.solver_settings
+        assert s.iterations < s.max_iterations
+        assert s.density_error_pct <= tolerance
+        worst = max(worst, measures.compression_pct(measures.densities_now(sim), 1000.0)[0])
+    # measured again from the positions reached (not the solver's linear prediction): within
+    # the tolerance plus the prediction's second-order error
+    assert worst <= tolerance + 0.15
+
+
+def test_pbf_is_stable_at_game_frames_with_its_default_substeps():
+    sim = scenes.dam_break(spacing=0.05, solver="pbf")
+    assert sim.last_step.substeps == 0
+    while sim.time < 3.0 - 1e-9:
+        info = sim.step(1 / 60)
+        assert info.substeps <= 8 and not info.slow_motion
+        p = sim.positions
+        assert np.all(np.isfinite(p)) and np.all(np.abs(sim.velocities) < 30.0)
+    assert measures.compression_pct(measures.densities_now(sim), 1000.0)[0] < 3.0
+
+
+def brute_force_density(sim):
+    pos, m = sim.positions, sim.masses
+    k = constants(sim.h, sim.dim)
+    b = sim.component(BoundaryParticles)
+
+    def spiky(a, c, w):
+        r = np.sqrt(((a[:, None, :] - c[None, :, :]) ** 2).sum(-1))
+        return (np.clip(sim.h - r, 0, None) ** 3 * w[None, :]).sum(1) * k.spiky
+
+    return spiky(pos, pos, m) + sim.rest_density * spiky(pos, b.position, b.volume)
+
+
+@pytest.mark.parametrize("solver", ALL)
+def test_density_error_measure_matches_a_direct_recomputation(solver):
+    sim = scenes.dam_break(spacing=0.05, solver=solver)
+    for _ in range(20):
+        sim.step(1 / 60)
+    before = sim.positions.copy()
+    rho = measures.densities_now(sim)
+    np.testing.assert_array_equal(sim.positions, before)            # measuring moves nothing
+    np.testing.assert_allclose(rho, brute_force_density(sim), rtol=1e-10)
+    mean, most = measures.compression_pct(rho, 1000.0)
+    over = np.maximum(brute_force_density(sim) / 1000.0 - 1.0, 0.0)
+    assert mean == pytest.approx(100 * over.mean()) and most == pytest.approx(100 * over.max())
+
+
+def test_presets_bundle_a_solver_and_every_knob_overrides():
+    for name, p in presets.PRESETS.items():
+        sim = Simulation(domain=(1.0, 1.0), spacing=0.05, preset=name)
+        assert sim.solver == p["solver"] and sim.cfl == p["cfl"] and sim.max_substeps == p["max_substeps"]
+    sim = Simulation(domain=(1.0, 1.0), spacing=0.05, preset="accurate", cfl=0.3,
+                     solver_options=dict(tolerance=0.5))
+    assert sim.cfl == 0.3 and sim.solver_settings.tolerance == 0.5
+    assert sim.solver_settings.divergence_tolerance == 0.1           # the rest of the preset
+    with pytest.raises(ValueError, match="preset"):
+        Simulation(preset="ludicrous")
+    with pytest.raises(ValueError, match="dfsph option"):
+        Simulation(solver="dfsph", solver_options=dict(iterations=3))
+    with pytest.raises(ValueError, match="wcsph takes no solver_options"):
+        Simulation(solver_options=dict(tolerance=1.0))
