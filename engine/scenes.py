@@ -23,7 +23,7 @@ def _spacing(spacing, particles, extents):
 
 
 def dam_break(column_width=1.0, column_height=2.0, tank_width=4.0, tank_height=3.0,
-              spacing=0.02, solver="wcsph", dim=2, column_depth=None, tank_depth=None,
+              spacing=0.02, solver=None, dim=2, column_depth=None, tank_depth=None,
               particles=None, **options):
     """A water column against the left wall of a tank, released at t = 0 (Koshizuka & Oka
     1996 with the defaults: column 1 × 2 m, tank 4 × 3 m). In 3D the column spans the tank's
@@ -39,7 +39,7 @@ def dam_break(column_width=1.0, column_height=2.0, tank_width=4.0, tank_height=3
     return sim
 
 
-def pool_at_rest(width=2.0, depth=1.0, tank_height=None, spacing=0.02, solver="wcsph", dim=2,
+def pool_at_rest(width=2.0, depth=1.0, tank_height=None, spacing=0.02, solver=None, dim=2,
                  tank_depth=None, particles=None, **options):
     """A tank of still water ``depth`` deep, filled wall to wall and initialised hydrostatic
     (p = ρ0 g depth), so it stays at rest. In 3D the tank is ``tank_depth`` (default: width/2)
