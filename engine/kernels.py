@@ -147,3 +147,23 @@ def separation(pos, i, other, j):
     if pos.shape[1] == 3:
         dz = pos[i, 2] - other[j, 2]
     return dx, dy, dz, dx * dx + dy * dy + dz * dz
+
+
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def spiky_gradient(pos, i, other, j, h, c_grad):
+    """∇ᵢW_spiky(xᵢ − xⱼ) as (gx, gy, gz); zero for coincident points and beyond h."""
+    dx, dy, dz, r2 = separation(pos, i, other, j)
+    if r2 <= 0.0 or r2 >= h * h:
+        return 0.0, 0.0, 0.0
+    s = spiky_grad_factor(math.sqrt(r2), h, c_grad)
+    return s * dx, s * dy, s * dz
+
+
+@numba.njit(cache=True)
+def fixed_order_mean(values, n):
+    """Mean of values[:n] summed in row order: a reduction that steers a solver must not
+    depend on the thread count."""
+    total = 0.0
+    for i in range(n):
+        total += values[i]
+    return total / n if n > 0 else 0.0

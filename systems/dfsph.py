@@ -17,7 +17,6 @@ iterations are summed in a fixed order, so the result does not depend on the thr
 ``sim.pressures`` holds pᵢ = κᵢ ρᵢ summed over the iterations: the pressure whose symmetric
 SPH force is the correction applied. Time step: CFL on velocity alone (no sound speed).
 """
-import math
 from dataclasses import dataclass, field
 
 import esper
@@ -28,7 +27,7 @@ from engine import checks
 from engine.components import (Acceleration, BoundaryNeighbours, BoundaryParticles, Density,
                                Fluid, FluidNeighbours, Gravity, Kernel, Mass, Material, Position,
                                Pressure, Velocity)
-from engine.kernels import FASTMATH, separation, spiky_grad_factor
+from engine.kernels import FASTMATH, fixed_order_mean, spiky_gradient
 
 
 @dataclass(eq=False)
@@ -133,25 +132,18 @@ def compute_factors(pos, mass, n, index, count, b_pos, b_volume, b_index, b_coun
         squares = 0.0
         for k in range(count[i]):
             j = index[i, k]
-            if j == i:
-                continue
-            dx, dy, dz, r2 = separation(pos, i, pos, j)
-            if r2 <= 0.0:
-                continue
-            g = mass[j] * spiky_grad_factor(math.sqrt(r2), h, c_grad)
-            sx += g * dx
-            sy += g * dy
-            sz += g * dz
-            squares += g * g * r2
+            gx, gy, gz = spiky_gradient(pos, i, pos, j, h, c_grad)
+            sx += mass[j] * gx
+            sy += mass[j] * gy
+            sz += mass[j] * gz
+            squares += mass[j] * mass[j] * (gx * gx + gy * gy + gz * gz)
         for k in range(b_count[i]):
             b = b_index[i, k]
-            dx, dy, dz, r2 = separation(pos, i, b_pos, b)
-            if r2 <= 0.0:
-                continue
-            g = rest_density * b_volume[b] * spiky_grad_factor(math.sqrt(r2), h, c_grad)
-            sx += g * dx
-            sy += g * dy
-            sz += g * dz
+            gx, gy, gz = spiky_gradient(pos, i, b_pos, b, h, c_grad)
+            w = rest_density * b_volume[b]
+            sx += w * gx
+            sy += w * gy
+            sz += w * gz
         denominator = sx * sx + sy * sy + (sz * sz if dim == 3 else 0.0) + squares
         factor[i] = rho[i] / denominator if denominator > 1e-9 else 0.0
 
@@ -174,26 +166,18 @@ def _source(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_
         div = 0.0
         for k in range(count[i]):
             j = index[i, k]
-            if j == i:
-                continue
-            dx, dy, dz, r2 = separation(pos, i, pos, j)
-            if r2 <= 0.0:
-                continue
-            g = mass[j] * spiky_grad_factor(math.sqrt(r2), h, c_grad)
-            dv = (vel[i, 0] - vel[j, 0]) * dx + (vel[i, 1] - vel[j, 1]) * dy
+            gx, gy, gz = spiky_gradient(pos, i, pos, j, h, c_grad)
+            dv = (vel[i, 0] - vel[j, 0]) * gx + (vel[i, 1] - vel[j, 1]) * gy
             if dim == 3:
-                dv += (vel[i, 2] - vel[j, 2]) * dz
-            div += g * dv
+                dv += (vel[i, 2] - vel[j, 2]) * gz
+            div += mass[j] * dv
         for k in range(b_count[i]):
             b = b_index[i, k]
-            dx, dy, dz, r2 = separation(pos, i, b_pos, b)
-            if r2 <= 0.0:
-                continue
-            g = rest_density * b_volume[b] * spiky_grad_factor(math.sqrt(r2), h, c_grad)
-            dv = vel[i, 0] * dx + vel[i, 1] * dy
+            gx, gy, gz = spiky_gradient(pos, i, b_pos, b, h, c_grad)
+            dv = vel[i, 0] * gx + vel[i, 1] * gy
             if dim == 3:
-                dv += vel[i, 2] * dz
-            div += g * dv
+                dv += vel[i, 2] * gz
+            div += rest_density * b_volume[b] * dv
         if density_mode == 1:
             e = max(rho[i] + dt * div - rest_density, 0.0)      # ρ* − ρ0
             kappa[i] = e / (dt * dt) * factor[i]
@@ -216,37 +200,22 @@ def _correct(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c
         az = 0.0
         for k in range(count[i]):
             j = index[i, k]
-            if j == i:
-                continue
-            dx, dy, dz, r2 = separation(pos, i, pos, j)
-            if r2 <= 0.0:
-                continue
-            g = mass[j] * (ki + kappa[j] / rho[j]) * spiky_grad_factor(math.sqrt(r2), h, c_grad)
-            ax += g * dx
-            ay += g * dy
-            az += g * dz
+            gx, gy, gz = spiky_gradient(pos, i, pos, j, h, c_grad)
+            w = mass[j] * (ki + kappa[j] / rho[j])
+            ax += w * gx
+            ay += w * gy
+            az += w * gz
         for k in range(b_count[i]):
             b = b_index[i, k]
-            dx, dy, dz, r2 = separation(pos, i, b_pos, b)
-            if r2 <= 0.0:
-                continue
-            g = rest_density * b_volume[b] * ki * spiky_grad_factor(math.sqrt(r2), h, c_grad)
-            ax += g * dx
-            ay += g * dy
-            az += g * dz
+            gx, gy, gz = spiky_gradient(pos, i, b_pos, b, h, c_grad)
+            w = rest_density * b_volume[b] * ki
+            ax += w * gx
+            ay += w * gy
+            az += w * gz
         vel[i, 0] -= dt * ax
         vel[i, 1] -= dt * ay
         if dim == 3:
             vel[i, 2] -= dt * az
-
-
-@numba.njit(cache=True)
-def _mean(values, n):
-    """Mean of values[:n], summed in row order (fixed, whatever the thread count)."""
-    total = 0.0
-    for i in range(n):
-        total += values[i]
-    return total / n if n > 0 else 0.0
 
 
 @numba.njit(parallel=True, cache=True)
@@ -266,7 +235,7 @@ def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_gr
     iterations = 0
     while iterations < max_iterations:
         _source(*args, factor, vel, dt, density_mode, kappa, error)
-        if iterations >= min_iterations and _mean(error, n) <= tolerance:
+        if iterations >= min_iterations and fixed_order_mean(error, n) <= tolerance:
             break
         _correct(*args, kappa, vel, dt)
         _accumulate(kappa_sum, kappa, n, iterations == 0)
@@ -290,4 +259,4 @@ def finish(vel, acc, gravity, rho, kappa_sum, error, n, dt, v_star, pressure):
     """Hand the solved velocity to Integrate as an acceleration; return the final mean
     density error in percent."""
     _finish(vel, acc, gravity, rho, kappa_sum, n, dt, v_star, pressure)
-    return 100.0 * _mean(error, n)
+    return 100.0 * fixed_order_mean(error, n)

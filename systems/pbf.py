@@ -35,7 +35,7 @@ from engine.components import (Acceleration, BoundaryNeighbours, BoundaryParticl
                                Material, Position, Pressure, Velocity)
 from engine.grid import gather_rows, scatter_rows, sort_by_cell
 from systems.neighbour_grid import fill_lists
-from engine.kernels import FASTMATH, density_w, separation, spiky_grad_factor
+from engine.kernels import FASTMATH, fixed_order_mean, density_w, separation, spiky_gradient
 from engine.lattice import lattice_sites, lattice_kernel_sum
 
 
@@ -176,24 +176,23 @@ def constraint_lambdas(x, mass, n, index, count, b_pos, b_volume, b_index, b_cou
         squares = 0.0
         for k in range(count[i]):
             j = index[i, k]
-            dx, dy, dz, r2 = separation(x, i, x, j)
+            _, _, _, r2 = separation(x, i, x, j)
             rho += mass[j] * density_w(code, r2, h, h2)
-            if j != i and r2 > 0.0:
-                g = mass[j] * inv_rho0 * spiky_grad_factor(math.sqrt(r2), h, c_grad)
-                gx += g * dx
-                gy += g * dy
-                gz += g * dz
-                squares += g * g * r2
+            ux, uy, uz = spiky_gradient(x, i, x, j, h, c_grad)
+            w = mass[j] * inv_rho0
+            gx += w * ux
+            gy += w * uy
+            gz += w * uz
+            squares += w * w * (ux * ux + uy * uy + uz * uz)
         wall = 0.0
         for k in range(b_count[i]):
             b = b_index[i, k]
-            dx, dy, dz, r2 = separation(x, i, b_pos, b)
+            _, _, _, r2 = separation(x, i, b_pos, b)
             wall += b_volume[b] * density_w(code, r2, h, h2)
-            if r2 > 0.0:
-                g = b_volume[b] * spiky_grad_factor(math.sqrt(r2), h, c_grad)
-                gx += g * dx
-                gy += g * dy
-                gz += g * dz
+            ux, uy, uz = spiky_gradient(x, i, b_pos, b, h, c_grad)
+            gx += b_volume[b] * ux
+            gy += b_volume[b] * uy
+            gz += b_volume[b] * uz
         rho = c_density * (rho + rest_density * wall)
         rho_star[i] = rho
         c = max(rho * inv_rho0 - 1.0, 0.0)
@@ -217,26 +216,21 @@ def apply_corrections(x, mass, n, index, count, b_pos, b_volume, b_index, b_coun
         az = 0.0
         for k in range(count[i]):
             j = index[i, k]
-            if j == i:
-                continue
-            dx, dy, dz, r2 = separation(x, i, x, j)
-            if r2 <= 0.0:
-                continue
+            _, _, _, r2 = separation(x, i, x, j)
             ratio = density_w(code, r2, h, h2) / w_dq
             s_corr = -tensile_k * ratio * ratio * ratio * ratio
-            g = mass[j] * inv_rho0 * (lam[i] + lam[j] + s_corr) * spiky_grad_factor(math.sqrt(r2), h, c_grad)
-            ax += g * dx
-            ay += g * dy
-            az += g * dz
+            ux, uy, uz = spiky_gradient(x, i, x, j, h, c_grad)
+            w = mass[j] * inv_rho0 * (lam[i] + lam[j] + s_corr)
+            ax += w * ux
+            ay += w * uy
+            az += w * uz
         for k in range(b_count[i]):
             b = b_index[i, k]
-            dx, dy, dz, r2 = separation(x, i, b_pos, b)
-            if r2 <= 0.0:
-                continue
-            g = b_volume[b] * lam[i] * spiky_grad_factor(math.sqrt(r2), h, c_grad)
-            ax += g * dx
-            ay += g * dy
-            az += g * dz
+            ux, uy, uz = spiky_gradient(x, i, b_pos, b, h, c_grad)
+            w = b_volume[b] * lam[i]
+            ax += w * ux
+            ay += w * uy
+            az += w * uz
         delta[i, 0] = ax
         delta[i, 1] = ay
         if dim == 3:
@@ -267,17 +261,9 @@ def _finish(x_star, x_start, lam_sum, rho_star, order, acc, rest_density, n, dt,
         error[k] = max(r / rest_density - 1.0, 0.0)
 
 
-@numba.njit(cache=True)
-def _mean(values, n):
-    total = 0.0
-    for i in range(n):
-        total += values[i]
-    return total / n if n > 0 else 0.0
-
-
 def finish(x_star, x_start, lam_sum, rho_star, order, acc, rest_density, n, dt, pressure):
     """Acceleration that lands Integrate on the corrected x*; returns the mean density error
     (%) of the last iteration's densities."""
     error = np.empty(n)
     _finish(x_star, x_start, lam_sum, rho_star, order, acc, rest_density, n, dt, pressure, error)
-    return 100.0 * _mean(error, n)
+    return 100.0 * fixed_order_mean(error, n)
