@@ -76,11 +76,11 @@ def test_timings_name_every_system_that_ran_and_only_those():
     assert "viscosity_force" not in dry.timings
 
 
-def run_dam_break(threads):
+def run_dam_break(threads, solver):
     previous = numba.get_num_threads()
     engine.runtime.set_threads(threads)
     try:
-        sim = scenes.dam_break(spacing=0.05)
+        sim = scenes.dam_break(spacing=0.05, solver=solver)
         for _ in range(20):
             sim.step(1 / 60)
         return sim.positions, sim.velocities, sim.densities, sim.ids, sim.time
@@ -89,8 +89,9 @@ def run_dam_break(threads):
 
 
 @pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs two cores")
-def test_state_is_bit_identical_with_one_and_two_threads():
-    one, two = run_dam_break(1), run_dam_break(2)
+@pytest.mark.parametrize("solver", sorted(engine.schedule.SOLVERS))
+def test_state_is_bit_identical_with_one_and_two_threads(solver):
+    one, two = run_dam_break(1, solver), run_dam_break(2, solver)
     for a, b in zip(one, two):
         assert np.array_equal(a, b)
 
