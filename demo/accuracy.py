@@ -7,7 +7,7 @@ milliseconds.
 Runs a matrix — solver × CFL number × tolerance or iterations × resolution, and the presets —
 on the dam break (Koshizuka & Oka's 1 × 2 m column in a 4 × 3 m tank) and a pool at rest, and
 writes accuracy.csv (every run), accuracy.md (the table) and accuracy.png (error against cost,
-log axes, one marker per solver, the Pareto front drawn). Only float64 runs: Flot has no
+log axes, one marker per solver, the Pareto front of each resolution drawn). Only float64 runs: Flot has no
 float32 path yet.
 
 Error measures (engine.measures), averaged over the run's frames:
@@ -175,9 +175,12 @@ def plot(rows, path):
                 if r["preset"] != "-":
                     ax.annotate(r["preset"], (r["ms_per_frame"], max(r["mean_density_error_pct"], 1e-4)),
                                 textcoords="offset points", xytext=(5, 4), fontsize=8)
-        pts = [(r["ms_per_frame"], max(r["mean_density_error_pct"], 1e-4)) for r in sub]
-        front = [pts[k] for k in pareto(pts)]
-        ax.plot([p[0] for p in front], [p[1] for p in front], "k--", lw=1, label="Pareto front")
+        for style, n in zip(("--", "-.", ":", "-"), sorted({r["particles"] for r in sub})):
+            pts = [(r["ms_per_frame"], max(r["mean_density_error_pct"], 1e-4))
+                   for r in sub if r["particles"] == n]
+            front = [pts[k] for k in pareto(pts)]
+            ax.plot([p[0] for p in front], [p[1] for p in front], "k" + style, lw=1,
+                    label=f"Pareto front, {n} particles")
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())

@@ -107,6 +107,9 @@ class StepControl:
     max_substeps: int = 1000
     max_dt: float = float("inf")
     max_speed: float = 0.0
+    # speed the scene can reach without a solver's sound speed: √(2 g H) of a fall from the
+    # fluid's height (set by Simulation); CFL-limits incompressible solvers even at rest
+    signal_speed: float = 0.0
 
 
 # --- per-particle arrays ---------------------------------------------------------------------

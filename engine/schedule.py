@@ -10,8 +10,9 @@ One tick, read top to bottom::
 A system whose components no entity has is skipped, so a scene pays nothing for what it lacks.
 
 Frame → substeps. Each substep's dt is ``λ h / (c + |v|max)`` (λ = ``StepControl.cfl``, h the
-kernel support, c the solver's sound speed — 0 for incompressible solvers — and |v|max the
-largest speed after the previous substep), shortened so that the frame ends exactly on time.
+kernel support, c the WCSPH sound speed — for incompressible solvers √(2 g H), the speed a fall
+from the fluid's height H reaches, so water at rest does not take steps it cannot survive when
+it starts to move — and |v|max the largest speed after the previous substep), shortened so that the frame ends exactly on time.
 At most ``StepControl.max_substeps`` substeps run per frame: a frame that would need more is
 simulated in slow motion — its last substeps are not run, ``time`` advances only by what was
 integrated, and ``last_step.slow_motion`` says so. A hitch never means a bigger dt.
@@ -140,7 +141,7 @@ def substep_limit(bodies) -> float:
     for ent, (_, kernel, control, _) in bodies:
         limit = min(limit, control.max_dt)
         eos = esper.try_component(ent, WCSPH)
-        signal = (eos.sound_speed if eos is not None else 0.0) + control.max_speed
+        signal = (eos.sound_speed if eos is not None else control.signal_speed) + control.max_speed
         if signal > 0.0:
             limit = min(limit, control.cfl * kernel.h / signal)
         gravity = esper.try_component(ent, Gravity)

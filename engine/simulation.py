@@ -168,6 +168,7 @@ class Simulation:
             components.append(self._eos)
         if settings is not None:
             components.append(settings)
+            components.extend(getattr(settings, "particle_arrays", lambda d: [])(dim))
         if xsph is None:
             xsph = 0.0 if solver == "wcsph" else 0.02
         xsph = checks.number("xsph", xsph, non_negative=True)
@@ -390,7 +391,10 @@ class Simulation:
         return float(self._arrays["position"].data[:n, 1].max() - self._domain.lo[1]) + 0.5 * self.spacing
 
     def _update_sound_speed(self):
-        """c = 10·√(2 g H) for the current fluid height H (unless c was fixed)."""
+        """c = 10·√(2 g H) for the current fluid height H (unless c was fixed); the step
+        control's signal speed √(2 g H) for the incompressible solvers."""
+        if getattr(self._settings, "signal_speed_limited", False):
+            self._control.signal_speed = self._auto_sound_speed(self._fluid_height()) / 10.0
         if self.solver != "wcsph" or not self._eos.auto_sound_speed:
             return
         self._eos.sound_speed = self._auto_sound_speed(self._fluid_height())

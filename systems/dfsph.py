@@ -25,9 +25,17 @@ import numpy as np
 
 from engine import checks
 from engine.components import (Acceleration, BoundaryNeighbours, BoundaryParticles, Density,
-                               Fluid, FluidNeighbours, Gravity, Kernel, Mass, Material, Position,
-                               Pressure, Velocity)
+                               Fluid, FluidNeighbours, Gravity, Kernel, Mass, Material,
+                               ParticleArray, Position, Pressure, Velocity)
 from engine.kernels import FASTMATH, fixed_order_mean, spiky_gradient
+
+
+class DFSPHDensityKappa(ParticleArray):
+    """(capacity,) κ of the last constant-density solve, for the next one's warm start."""
+
+
+class DFSPHDivergenceKappa(ParticleArray):
+    """(capacity,) κ of the last divergence solve, for the next one's warm start."""
 
 
 @dataclass(eq=False)
@@ -49,6 +57,14 @@ class DFSPH:
     density_error_pct: float = 0.0      # mean predicted density error after the last solve
 
     OPTIONS = ("tolerance", "max_iterations", "divergence_tolerance", "divergence_iterations")
+    # CFL on √(2 g H) + |v|max, not |v|max alone: measured here, a 1 m pool at 2 cm spacing
+    # taking 1/120 s steps at rest went unstable within a second
+    signal_speed_limited = True
+
+    @staticmethod
+    def particle_arrays(dim):
+        """Per-particle components a DFSPH body carries (empty; the body sizes them)."""
+        return [DFSPHDensityKappa(np.zeros(0)), DFSPHDivergenceKappa(np.zeros(0))]
 
     @classmethod
     def from_options(cls, **options):
@@ -82,11 +98,11 @@ class DFSPHDivergence(esper.Processor):
     """The divergence-free solve; also computes the factors αᵢ both solves use."""
     name = "dfsph_divergence"
     settings = DFSPH
-    requires = _SOLVER_COMPONENTS
+    requires = _SOLVER_COMPONENTS + (DFSPHDivergenceKappa,)
 
     def process(self, dt):
-        for _, (fluid, s, pos, vel, mass, rho, p, kernel, material, nbrs, boundary, bnbrs) in \
-                esper.get_components(*self.requires):
+        for _, (fluid, s, pos, vel, mass, rho, p, kernel, material, nbrs, boundary, bnbrs,
+                warm) in esper.get_components(*self.requires):
             s.fit(fluid.capacity, pos.data.shape[1])
             args = (pos.data, mass.data, fluid.count, nbrs.index, nbrs.count, boundary.position,
                     boundary.volume, bnbrs.index, bnbrs.count, kernel.h, kernel.spiky_grad,
@@ -96,17 +112,17 @@ class DFSPHDivergence(esper.Processor):
                 continue
             s.divergence_iterations_used = solve(*args, rho.data, s.factor, vel.data, dt, 0, s.divergence_tolerance, 1,
                                                  s.divergence_iterations, s.kappa, s.kappa_sum,
-                                                 s.error)
+                                                 s.error, warm.data)
 
 
 class DFSPHPressure(esper.Processor):
     """The constant-density solve on v* = v + dt (a + g); adds its acceleration to a."""
     name = "dfsph_pressure"
-    requires = _SOLVER_COMPONENTS + (Acceleration, Gravity)
+    requires = _SOLVER_COMPONENTS + (Acceleration, Gravity, DFSPHDensityKappa)
 
     def process(self, dt):
         for _, (fluid, s, pos, vel, mass, rho, p, kernel, material, nbrs, boundary, bnbrs, acc,
-                gravity) in esper.get_components(*self.requires):
+                gravity, warm) in esper.get_components(*self.requires):
             s.fit(fluid.capacity, pos.data.shape[1])
             n = fluid.count
             if dt <= 0.0:
@@ -116,7 +132,7 @@ class DFSPHPressure(esper.Processor):
                                  boundary.volume, bnbrs.index, bnbrs.count, kernel.h,
                                  kernel.spiky_grad, material.rest_density, rho.data, s.factor,
                                  s.v_star, dt, 1, s.tolerance, s.min_iterations,
-                                 s.max_iterations, s.kappa, s.kappa_sum, s.error)
+                                 s.max_iterations, s.kappa, s.kappa_sum, s.error, warm.data)
             s.density_error_pct = finish(vel.data, acc.data, gravity.vector, rho.data,
                                          s.kappa_sum, s.error, n, dt, s.v_star, p.data)
 
@@ -226,23 +242,39 @@ def _accumulate(kappa_sum, kappa, n, reset):
 
 def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad, rest_density,
           rho, factor, vel, dt, density_mode, tolerance_pct, min_iterations,
-          max_iterations, kappa, kappa_sum, error):
+          max_iterations, kappa, kappa_sum, error, warm):
     """Jacobi iterations on ``vel`` until the mean error ≤ tolerance (percent); returns the
-    number of iterations. ``kappa_sum`` collects κ over the iterations."""
+    number of iterations. ``kappa_sum`` collects κ over the iterations.
+
+    Warm start (B&K 2017, sec. 4.3), for the constant-density solve: first apply half the κ of
+    the previous step (``warm``, carried by each particle). (Warm-starting the divergence
+    solve too was measured to diverge here; it is left cold.) Jacobi moves pressure information about one particle per
+    iteration, so a pool tens of particles deep would otherwise rebuild its hydrostatic
+    pressure from zero every step — measured here, that left a 1 m pool at 2 cm spacing
+    sloshing at 2 m/s."""
     args = (pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad, rest_density,
             rho)
     tolerance = 0.01 * tolerance_pct
+    _warm_start(kappa, kappa_sum, warm, n, 0.5 if density_mode == 1 else 0.0)
+    if density_mode == 1:
+        _correct(*args, kappa, vel, dt)
     iterations = 0
     while iterations < max_iterations:
         _source(*args, factor, vel, dt, density_mode, kappa, error)
         if iterations >= min_iterations and fixed_order_mean(error, n) <= tolerance:
             break
         _correct(*args, kappa, vel, dt)
-        _accumulate(kappa_sum, kappa, n, iterations == 0)
+        _accumulate(kappa_sum, kappa, n, False)
         iterations += 1
-    if iterations == 0:
-        kappa_sum[:n] = 0.0
+    warm[:n] = kappa_sum[:n]
     return iterations
+
+
+@numba.njit(parallel=True, cache=True)
+def _warm_start(kappa, kappa_sum, warm, n, share):
+    for i in numba.prange(n):
+        kappa[i] = share * warm[i]
+        kappa_sum[i] = kappa[i]
 
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)

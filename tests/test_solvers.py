@@ -70,7 +70,8 @@ def test_switching_solver_changes_nothing_else(solver):
     np.testing.assert_array_equal(base.gravity, other.gravity)
     settings = type(other.solver_settings)
     kinds = lambda sim: {type(c) for c in sim.components} - {type(sim.solver_settings)}  # noqa: E731
-    assert kinds(other) - kinds(base) <= {__import__("systems.xsph").xsph.XSPH}
+    own = {type(a) for a in getattr(settings, "particle_arrays", lambda d: [])(2)}
+    assert kinds(other) - kinds(base) <= {__import__("systems.xsph").xsph.XSPH} | own
     assert settings.__name__.lower() == solver
 
 
