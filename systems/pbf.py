@@ -39,6 +39,9 @@ from engine.kernels import FASTMATH, fixed_order_mean, density_w, separation, sp
 from engine.lattice import lattice_sites, lattice_kernel_sum
 
 
+CORRECTION_CAP = 0.1     # largest Δx per iteration, in kernel radii
+
+
 @dataclass(eq=False)
 class PBF:
     """Settings and scratch of the PBF solver."""
@@ -235,7 +238,7 @@ def apply_corrections(x, mass, n, index, count, b_pos, b_volume, b_index, b_coun
         delta[i, 1] = ay
         if dim == 3:
             delta[i, 2] = az
-    limit2 = (0.1 * h) ** 2       # no correction moves a particle more than h/10 at once
+    limit2 = (CORRECTION_CAP * h) ** 2   # no correction moves a particle too far at once
     for i in numba.prange(n):
         d2 = 0.0
         for d in range(dim):
