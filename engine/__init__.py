@@ -7,7 +7,8 @@
 from . import runtime  # noqa: F401  (first: sets the OpenMP environment before numba starts)
 from . import materials, measures, presets, scenes
 from .schedule import StepInfo
-from .simulation import Simulation, embed
+from .simulation import Simulation
+from .world import embed
 
 __all__ = ["Simulation", "embed", "scenes", "materials", "measures", "presets", "StepInfo",
            "runtime"]

@@ -2,7 +2,7 @@
 
 The fluid is one esper entity whose components (engine.components) hold all particle data;
 ``step`` runs the schedule (engine.schedule) in that world and switches back to the caller's
-world afterwards. ``embed`` moves the fluid into the caller's world instead, so a game drives
+world afterwards. ``engine.world.embed`` moves the fluid into the caller's world instead, so a game drives
 it with its own ``esper.process``.
 """
 import itertools
@@ -22,6 +22,7 @@ from .grid import grid_shape, sort_by_cell
 from .kernels import DENSITY_KERNELS, constants, density_constant
 from .materials import material as resolve_material
 from .presets import PRESETS, SOLVER_DEFAULTS
+from .world import WorldSwitch
 from .schedule import SOLVERS, FluidProcessor, StepInfo, solver_settings_class
 
 STANDARD_GRAVITY = 9.81
@@ -325,7 +326,7 @@ class Simulation:
         return self._arrays[key].data[: self._fluid.count].copy()
 
     def _in_world(self):
-        return _WorldSwitch(self._world)
+        return WorldSwitch(self._world)
 
     def _check_material(self, material):
         if material is None:
@@ -416,43 +417,3 @@ class Simulation:
         c2 = c * c
         depth = top - y
         return top - (depth - g * depth * depth / (2.0 * c2))
-
-
-class _WorldSwitch:
-    """Context manager: make ``world`` current, restore the caller's world afterwards."""
-
-    def __init__(self, world):
-        self.world = world
-
-    def __enter__(self):
-        self.previous = esper.current_world
-        if self.previous != self.world:
-            esper.switch_world(self.world)
-
-    def __exit__(self, *exc):
-        if esper.current_world != self.previous:
-            esper.switch_world(self.previous)
-
-
-def embed(sim: Simulation, priority: int = 0) -> FluidProcessor:
-    """Move ``sim``'s fluid into the caller's current esper world, driven by one entry
-    processor registered there at ``priority``; returns that processor.
-
-    Afterwards one ``esper.process(frame_dt)`` per game frame runs the game's processors once
-    and the fluid's substeps inside its entry processor; ``sim``'s accessors keep working and
-    ``sim.step`` still advances it (in that world)."""
-    if not isinstance(sim, Simulation):
-        raise TypeError(f"embed takes a Simulation, got {type(sim).__name__}")
-    priority = checks.integer("priority", priority)
-    target = esper.current_world
-    if target == sim._world:
-        raise ValueError(f"the simulation already lives in the current world {target!r}")
-    comps = sim.components
-    old = sim._world
-    sim.stop_stirring()
-    entity = esper.create_entity(*comps)
-    esper.add_processor(sim._processor, priority)
-    sim._world, sim._entity = target, entity
-    if old in esper.list_worlds():
-        esper.delete_world(old)
-    return sim._processor
