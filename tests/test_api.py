@@ -72,6 +72,10 @@ BAD_CONSTRUCTORS = [
     (dict(sound_speed=-3.0), "sound_speed"), (dict(artificial_viscosity=-1.0), "artificial_viscosity"),
     (dict(restitution=1.5), "restitution"), (dict(friction=-0.1), "friction"),
     (dict(density_kernel="gauss"), "density_kernel"), (dict(capacity=-1), "capacity"),
+    (dict(max_dt=0.0), "max_dt"), (dict(xsph=-0.1), "xsph"), (dict(preset="warp"), "preset"),
+    (dict(solver="pbf", solver_options=dict(iterations=0)), "iterations"),
+    (dict(solver="dfsph", solver_options=dict(tolerance=-1.0)), "tolerance"),
+    (dict(solver_options=[1, 2]), "solver_options"),
 ]
 
 
@@ -98,6 +102,11 @@ def bad_calls(sim):
         (lambda: sim.step(0.0), "frame_dt"), (lambda: sim.step(-1 / 60), "frame_dt"),
         (lambda: sim.step(math.nan), "frame_dt"), (lambda: sim.step("fast"), "frame_dt"),
         (lambda: sim.tick("teleport"), "system"), (lambda: sim.tick("density", -1.0), "dt"),
+        (lambda: sim.stir((math.nan, 0.5)), "position"),
+        (lambda: sim.stir((0.5, 0.5), radius=0.0), "radius"),
+        (lambda: sim.stir((0.5, 0.5), velocity=(1.0,)), "velocity"),
+        (lambda: sim.stir((0.5, 0.5), mode="swirl"), "mode"),
+        (lambda: sim.stir((0.5, 0.5), strength=-1.0), "strength"),
         (lambda: scenes.build("atlantis"), "scene"),
         (lambda: scenes.build("dam_break", particles=-5), "particles"),
         (lambda: materials.FluidMaterial("neg", -1.0), "rest_density"),
@@ -114,3 +123,4 @@ def test_bad_calls_name_the_problem_and_change_nothing():
         with pytest.raises((ValueError, TypeError), match=name):
             call()
         assert snapshot(sim) == before, name
+    assert sim.stirrer is None
