@@ -34,10 +34,6 @@ class DFSPHDensityKappa(ParticleArray):
     """(capacity,) κ of the last constant-density solve, for the next one's warm start."""
 
 
-class DFSPHDivergenceKappa(ParticleArray):
-    """(capacity,) κ of the last divergence solve, for the next one's warm start."""
-
-
 @dataclass(eq=False)
 class DFSPH:
     """Settings and per-step results of the DFSPH solver. Tolerances are mean errors in
@@ -64,7 +60,7 @@ class DFSPH:
     @staticmethod
     def particle_arrays(dim):
         """Per-particle components a DFSPH body carries (empty; the body sizes them)."""
-        return [DFSPHDensityKappa(np.zeros(0)), DFSPHDivergenceKappa(np.zeros(0))]
+        return [DFSPHDensityKappa(np.zeros(0))]
 
     @classmethod
     def from_options(cls, **options):
@@ -98,11 +94,11 @@ class DFSPHDivergence(esper.Processor):
     """The divergence-free solve; also computes the factors αᵢ both solves use."""
     name = "dfsph_divergence"
     settings = DFSPH
-    requires = _SOLVER_COMPONENTS + (DFSPHDivergenceKappa,)
+    requires = _SOLVER_COMPONENTS
 
     def process(self, dt):
-        for _, (fluid, s, pos, vel, mass, rho, p, kernel, material, nbrs, boundary, bnbrs,
-                warm) in esper.get_components(*self.requires):
+        for _, (fluid, s, pos, vel, mass, rho, p, kernel, material, nbrs, boundary, bnbrs) in \
+                esper.get_components(*self.requires):
             s.fit(fluid.capacity, pos.data.shape[1])
             args = (pos.data, mass.data, fluid.count, nbrs.index, nbrs.count, boundary.position,
                     boundary.volume, bnbrs.index, bnbrs.count, kernel.h, kernel.spiky_grad,
@@ -112,7 +108,7 @@ class DFSPHDivergence(esper.Processor):
                 continue
             s.divergence_iterations_used = solve(*args, rho.data, s.factor, vel.data, dt, 0, s.divergence_tolerance, 1,
                                                  s.divergence_iterations, s.kappa, s.kappa_sum,
-                                                 s.error, warm.data)
+                                                 s.error, None)
 
 
 class DFSPHPressure(esper.Processor):
@@ -235,9 +231,9 @@ def _correct(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c
 
 
 @numba.njit(parallel=True, cache=True)
-def _accumulate(kappa_sum, kappa, n, reset):
+def _accumulate(kappa_sum, kappa, n):
     for i in numba.prange(n):
-        kappa_sum[i] = kappa[i] if reset else kappa_sum[i] + kappa[i]
+        kappa_sum[i] += kappa[i]
 
 
 def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad, rest_density,
@@ -247,16 +243,18 @@ def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_gr
     number of iterations. ``kappa_sum`` collects κ over the iterations.
 
     Warm start (B&K 2017, sec. 4.3), for the constant-density solve: first apply half the κ of
-    the previous step (``warm``, carried by each particle). (Warm-starting the divergence
-    solve too was measured to diverge here; it is left cold.) Jacobi moves pressure information about one particle per
+    the previous step (``warm``, carried by each particle; None: cold start). Warm-starting
+    the divergence solve too was measured to diverge here, so it passes None. Jacobi moves pressure information about one particle per
     iteration, so a pool tens of particles deep would otherwise rebuild its hydrostatic
     pressure from zero every step — measured here, that left a 1 m pool at 2 cm spacing
     sloshing at 2 m/s."""
     args = (pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad, rest_density,
             rho)
     tolerance = 0.01 * tolerance_pct
-    _warm_start(kappa, kappa_sum, warm, n, 0.5 if density_mode == 1 else 0.0)
-    if density_mode == 1:
+    if warm is None:
+        kappa_sum[:n] = 0.0
+    else:
+        _warm_start(kappa, kappa_sum, warm, n)
         _correct(*args, kappa, vel, dt)
     iterations = 0
     while iterations < max_iterations:
@@ -264,16 +262,17 @@ def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_gr
         if iterations >= min_iterations and fixed_order_mean(error, n) <= tolerance:
             break
         _correct(*args, kappa, vel, dt)
-        _accumulate(kappa_sum, kappa, n, False)
+        _accumulate(kappa_sum, kappa, n)
         iterations += 1
-    warm[:n] = kappa_sum[:n]
+    if warm is not None:
+        warm[:n] = kappa_sum[:n]
     return iterations
 
 
 @numba.njit(parallel=True, cache=True)
-def _warm_start(kappa, kappa_sum, warm, n, share):
+def _warm_start(kappa, kappa_sum, warm, n):
     for i in numba.prange(n):
-        kappa[i] = share * warm[i]
+        kappa[i] = 0.5 * warm[i]
         kappa_sum[i] = kappa[i]
 
 
