@@ -62,3 +62,10 @@ def choice(name, value, options):
     if not isinstance(value, str) or value not in options:
         raise ValueError(f"unknown {name} {value!r}; known: {sorted(options)}")
     return value
+
+
+def known_options(owner, options, known):
+    """Refuse option names ``owner`` does not take, naming them and the ones it does."""
+    unknown = set(options) - set(known)
+    if unknown:
+        raise ValueError(f"unknown {owner} option(s) {sorted(unknown)}; known: {list(known)}")

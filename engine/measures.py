@@ -4,10 +4,12 @@ and for game code that wants to know how compressed its water is.
 Compression counts only over-density, mean of max(ρ/ρ0 − 1, 0): the free surface's natural
 under-density (its kernels reach into air) is not an error of the solver.
 """
+from types import SimpleNamespace
+
 import numpy as np
 
-from .components import BoundaryParticles, Kernel
-from .grid import build_neighbour_lists, gather_rows, grid_shape, sort_by_cell
+from .components import BoundaryNeighbours, BoundaryParticles, FluidNeighbours, Kernel
+from .grid import gather_rows, grid_shape, sort_by_cell
 from .reference import KO_T, KO_Z, dam_break_time_scale
 
 
@@ -16,6 +18,7 @@ def densities_now(sim):
     recomputed from scratch — ``sim.densities`` holds the values of the last substep's start.
     Leaves the simulation untouched."""
     from systems.density import compute_density
+    from systems.neighbour_grid import fill_lists
     pos = sim.positions
     n = len(pos)
     if n == 0:
@@ -32,28 +35,16 @@ def densities_now(sim):
     sorted_pos = np.empty_like(pos)
     gather_rows(pos, order, n, sorted_pos)
     mass = sim.masses[order]
-    stride = 32
-    while True:
-        index = np.zeros((n, stride), np.int32)
-        count = np.zeros(n, np.int32)
-        most = build_neighbour_lists(sorted_pos, n, sorted_pos, start, origin, 1.0 / sim.h, dims,
-                                     sim.h * sim.h, index, count)
-        if most <= stride:
-            break
-        stride = most
-    b_stride = 32
-    while True:
-        b_index = np.zeros((n, b_stride), np.int32)
-        b_count = np.zeros(n, np.int32)
-        most = build_neighbour_lists(sorted_pos, n, boundary.position, boundary.start, origin,
-                                     1.0 / sim.h, dims, sim.h * sim.h, b_index, b_count)
-        if most <= b_stride:
-            break
-        b_stride = most
+    grid = SimpleNamespace(origin=origin, inv_cell=1.0 / sim.h, dims=dims)
+    h2 = sim.h * sim.h
+    nbrs = FluidNeighbours(np.zeros((n, 32), np.int32), np.zeros(n, np.int32))
+    b_nbrs = BoundaryNeighbours(np.zeros((n, 32), np.int32), np.zeros(n, np.int32))
+    fill_lists(sorted_pos, n, sorted_pos, start, grid, h2, nbrs)
+    fill_lists(sorted_pos, n, boundary.position, boundary.start, grid, h2, b_nbrs)
     rho = np.zeros(n)
-    compute_density(sorted_pos, mass, n, index, count, boundary.position, boundary.volume,
-                    b_index, b_count, kernel.density_code, kernel.h, kernel.density_constant,
-                    sim.rest_density, rho)
+    compute_density(sorted_pos, mass, n, nbrs.index, nbrs.count, boundary.position,
+                    boundary.volume, b_nbrs.index, b_nbrs.count, kernel.density_code,
+                    kernel.h, kernel.density_constant, sim.rest_density, rho)
     out = np.empty(n)
     out[order] = rho
     return out

@@ -64,9 +64,7 @@ class DFSPH:
 
     @classmethod
     def from_options(cls, **options):
-        unknown = set(options) - set(cls.OPTIONS)
-        if unknown:
-            raise ValueError(f"unknown dfsph option(s) {sorted(unknown)}; known: {list(cls.OPTIONS)}")
+        checks.known_options("dfsph", options, cls.OPTIONS)
         s = cls()
         for key in ("tolerance", "divergence_tolerance"):
             if key in options:

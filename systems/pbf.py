@@ -69,9 +69,7 @@ class PBF:
 
     @classmethod
     def from_options(cls, **options):
-        unknown = set(options) - set(cls.OPTIONS)
-        if unknown:
-            raise ValueError(f"unknown pbf option(s) {sorted(unknown)}; known: {list(cls.OPTIONS)}")
+        checks.known_options("pbf", options, cls.OPTIONS)
         s = cls()
         if "iterations" in options:
             s.iterations = checks.integer("iterations", options["iterations"], minimum=1)
