@@ -27,28 +27,19 @@ class Density(esper.Processor):
                             material.rest_density, rho.data)
 
 
-@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
-def summation_density(pos, i, mass, index, count, b_pos, b_volume, b_index, b_count, code, h,
-                      c_density, rest_density):
-    """ρᵢ over row i's neighbour lists, walls included (also used by PBF on predicted
-    positions)."""
-    h2 = h * h
-    fluid = 0.0
-    for k in range(count[i]):
-        j = index[i, k]
-        _, _, _, r2 = separation(pos, i, pos, j)
-        fluid += mass[j] * density_w(code, r2, h, h2)
-    wall = 0.0
-    for k in range(b_count[i]):
-        b = b_index[i, k]
-        _, _, _, r2 = separation(pos, i, b_pos, b)
-        wall += b_volume[b] * density_w(code, r2, h, h2)
-    return c_density * (fluid + rest_density * wall)
-
-
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
 def compute_density(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, code, h,
                     c_density, rest_density, rho):
+    h2 = h * h
     for i in numba.prange(n):
-        rho[i] = summation_density(pos, i, mass, index, count, b_pos, b_volume, b_index,
-                                   b_count, code, h, c_density, rest_density)
+        fluid = 0.0
+        for k in range(count[i]):
+            j = index[i, k]
+            _, _, _, r2 = separation(pos, i, pos, j)
+            fluid += mass[j] * density_w(code, r2, h, h2)
+        wall = 0.0
+        for k in range(b_count[i]):
+            b = b_index[i, k]
+            _, _, _, r2 = separation(pos, i, b_pos, b)
+            wall += b_volume[b] * density_w(code, r2, h, h2)
+        rho[i] = c_density * (fluid + rest_density * wall)

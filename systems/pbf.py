@@ -34,7 +34,6 @@ from engine.components import (Acceleration, BoundaryNeighbours, BoundaryParticl
                                Density, Domain, Fluid, FluidNeighbours, Gravity, Kernel, Mass,
                                Material, Position, Pressure, Velocity)
 from engine.grid import gather_rows, scatter_rows, sort_by_cell
-from systems.density import summation_density
 from systems.neighbour_grid import fill_lists
 from engine.kernels import FASTMATH, fixed_order_mean, density_w, separation, spiky_gradient
 from engine.lattice import lattice_sites, lattice_kernel_sum
@@ -167,29 +166,35 @@ def predict_positions(pos, vel, acc, gravity, n, dt, lo, hi, x_star, x_start):
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
 def constraint_lambdas(x, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, code,
                        c_density, c_grad, rest_density, eps, lam, lam_sum, rho_star, first):
+    h2 = h * h
     dim = x.shape[1]
     inv_rho0 = 1.0 / rest_density
     for i in numba.prange(n):
-        rho = summation_density(x, i, mass, index, count, b_pos, b_volume, b_index, b_count,
-                                code, h, c_density, rest_density)
+        rho = 0.0
         gx = 0.0
         gy = 0.0
         gz = 0.0
         squares = 0.0
         for k in range(count[i]):
             j = index[i, k]
+            _, _, _, r2 = separation(x, i, x, j)
+            rho += mass[j] * density_w(code, r2, h, h2)
             ux, uy, uz = spiky_gradient(x, i, x, j, h, c_grad)
             w = mass[j] * inv_rho0
             gx += w * ux
             gy += w * uy
             gz += w * uz
             squares += w * w * (ux * ux + uy * uy + uz * uz)
+        wall = 0.0
         for k in range(b_count[i]):
             b = b_index[i, k]
+            _, _, _, r2 = separation(x, i, b_pos, b)
+            wall += b_volume[b] * density_w(code, r2, h, h2)
             ux, uy, uz = spiky_gradient(x, i, b_pos, b, h, c_grad)
             gx += b_volume[b] * ux
             gy += b_volume[b] * uy
             gz += b_volume[b] * uz
+        rho = c_density * (rho + rest_density * wall)
         rho_star[i] = rho
         c = max(rho * inv_rho0 - 1.0, 0.0)
         grad2 = gx * gx + gy * gy + (gz * gz if dim == 3 else 0.0) + squares
