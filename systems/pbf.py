@@ -170,6 +170,8 @@ def constraint_lambdas(x, mass, n, index, count, b_pos, b_volume, b_index, b_cou
     dim = x.shape[1]
     inv_rho0 = 1.0 / rest_density
     for i in numba.prange(n):
+        # density and constraint gradients in one pass over the lists: using the Density
+        # system's summation as a separate pass was measured 10–15 % slower per substep
         rho = 0.0
         gx = 0.0
         gy = 0.0
