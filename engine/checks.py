@@ -58,6 +58,17 @@ def rows(name, value, dim, count=None):
     return arr
 
 
+def float_type(name, value):
+    """np.float32 or np.float64 (as a dtype) from a dtype, a type or its name."""
+    try:
+        dt = np.dtype(value)
+    except TypeError:
+        dt = None
+    if dt not in (np.dtype(np.float32), np.dtype(np.float64)) or isinstance(value, bool):
+        raise ValueError(f"{name} must be float32 or float64, got {value!r}")
+    return dt
+
+
 def choice(name, value, options):
     if not isinstance(value, str) or value not in options:
         raise ValueError(f"unknown {name} {value!r}; known: {sorted(options)}")

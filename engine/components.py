@@ -89,6 +89,18 @@ class Domain:
     """Axis-aligned box from ``lo`` to ``hi`` (metres) that no particle leaves."""
     lo: np.ndarray
     hi: np.ndarray
+    _inner: dict = field(default_factory=dict, repr=False)
+
+    def inner(self, dtype):
+        """(lo, hi) rounded inwards to numbers ``dtype`` holds exactly, so a particle put on a
+        wall in float32 is not a rounding step outside it."""
+        key = np.dtype(dtype)
+        if key not in self._inner:
+            lo, hi = self.lo.astype(key), self.hi.astype(key)
+            lo = np.where(lo < self.lo, np.nextafter(lo, key.type(np.inf)), lo)
+            hi = np.where(hi > self.hi, np.nextafter(hi, key.type(-np.inf)), hi)
+            self._inner[key] = (lo.astype(np.float64), hi.astype(np.float64))
+        return self._inner[key]
 
 
 @dataclass(eq=False)
@@ -101,15 +113,27 @@ class Walls:
 
 @dataclass(eq=False)
 class StepControl:
-    """Frame → substep policy: CFL number λ (dt ≤ λ h / (c + |v|max), h the support radius) and
-    the cap on substeps per frame. ``max_speed`` is kept up to date by Integrate."""
+    """Frame → substep policy (engine.schedule.substep_limit): CFL number λ (dt ≤ λ h / (c +
+    |v|max), h the support radius), the acceleration and viscosity limits, ``max_dt`` and the
+    cap on substeps per frame. ``max_speed`` and ``max_acceleration`` are kept up to date by
+    Integrate."""
     cfl: float = 0.15
     max_substeps: int = 1000
     max_dt: float = float("inf")
+    # frames shorter than this are not simulated but carried into the next frame: measured,
+    # a 1 µs step made DFSPH and PBF turn a compressed blob's density error into ~100 m/s
+    min_dt: float = 0.0
     max_speed: float = 0.0
+    max_acceleration: float = 0.0      # largest |a + g| of the last substep (Integrate)
+    # explicit viscosity's stability limit 0.125 h² ρ0 / μ (inf without explicit viscosity)
+    viscous_dt: float = float("inf")
     # speed the scene can reach without a solver's sound speed: √(2 g H) of a fall from the
     # fluid's height (set by Simulation); CFL-limits incompressible solvers even at rest
     signal_speed: float = 0.0
+    # the fastest a pressure solve may push particles apart: 10·√(2 g H), the artificial
+    # sound speed WCSPH uses (set by Simulation). Without it a compressed blob given a tiny
+    # step was "fixed" at once, at ~1e4 m/s (DFSPH, PBF)
+    correction_speed: float = float("inf")
 
 
 # --- per-particle arrays ---------------------------------------------------------------------

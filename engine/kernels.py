@@ -149,12 +149,41 @@ def separation(pos, i, other, j):
     return dx, dy, dz, dx * dx + dy * dy + dz * dz
 
 
+COINCIDENT = 1e-6    # separations below this fraction of h count as coincident
+
+
+@numba.njit(inline="always", cache=True)
+def coincident_direction(i, j, dim):
+    """A unit vector for a pair of coincident particles (rows i ≠ j): the same line for both,
+    opposite signs (antisymmetric, so momentum is kept), spread over directions by a fixed hash
+    of the pair so that a pile of many particles at one point bursts apart in all directions
+    instead of along one axis. Measured: with a zero gradient at r = 0 such a pile never
+    separated (PBF, DFSPH) or blew up (DFSPH, 1e107 m/s)."""
+    a = min(i, j)
+    b = max(i, j)
+    sign = 1.0 if i < j else -1.0
+    t = (a * 0.6180339887498949 + b * 0.7548776662466927) % 1.0
+    phi = 2.0 * math.pi * t
+    if dim == 3:
+        z = 1.0 - 2.0 * ((a * 0.5698402909980532 + b * 0.3247179572447460) % 1.0)
+        rho = math.sqrt(max(1.0 - z * z, 0.0))
+        return sign * rho * math.cos(phi), sign * rho * math.sin(phi), sign * z
+    return sign * math.cos(phi), sign * math.sin(phi), 0.0
+
+
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
 def spiky_gradient(pos, i, other, j, h, c_grad):
-    """∇ᵢW_spiky(xᵢ − xⱼ) as (gx, gy, gz); zero for coincident points and beyond h."""
+    """∇ᵢW_spiky(xᵢ − xⱼ) as (gx, gy, gz); zero beyond h. Coincident points get the
+    gradient's limit as r → 0, |∇W| = c h², along ``coincident_direction``."""
     dx, dy, dz, r2 = separation(pos, i, other, j)
-    if r2 <= 0.0 or r2 >= h * h:
+    if r2 >= h * h:
         return 0.0, 0.0, 0.0
+    if r2 < (COINCIDENT * h) ** 2:
+        if i == j:           # a particle and itself (fluid lists include it): no gradient
+            return 0.0, 0.0, 0.0
+        ux, uy, uz = coincident_direction(i, j, pos.shape[1])
+        s = c_grad * h * h
+        return s * ux, s * uy, s * uz
     s = spiky_grad_factor(math.sqrt(r2), h, c_grad)
     return s * dx, s * dy, s * dz
 

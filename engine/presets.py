@@ -23,7 +23,7 @@ PRESETS = {
 
 # what each solver uses when neither a preset nor the caller says
 SOLVER_DEFAULTS = {
-    "wcsph": dict(cfl=0.15, max_substeps=500, max_dt=float("inf")),
-    "dfsph": dict(cfl=0.4, max_substeps=100, max_dt=1.0 / 120.0),
-    "pbf": dict(cfl=0.5, max_substeps=8, max_dt=1.0 / 120.0),
+    "wcsph": dict(cfl=0.15, max_substeps=500, max_dt=float("inf"), min_dt=0.0),
+    "dfsph": dict(cfl=0.4, max_substeps=100, max_dt=1.0 / 120.0, min_dt=1e-3),
+    "pbf": dict(cfl=0.5, max_substeps=8, max_dt=1.0 / 120.0, min_dt=1e-3),
 }

@@ -15,7 +15,11 @@ from the fluid's height H reaches, so water at rest does not take steps it canno
 it starts to move — and |v|max the largest speed after the previous substep), shortened so that the frame ends exactly on time.
 At most ``StepControl.max_substeps`` substeps run per frame: a frame that would need more is
 simulated in slow motion — its last substeps are not run, ``time`` advances only by what was
-integrated, and ``last_step.slow_motion`` says so. A hitch never means a bigger dt.
+integrated, and ``last_step.slow_motion`` says so. A hitch never means a bigger dt, and costs
+at most ``max_substeps`` substeps of work (bounded catch-up, then slow motion). A frame shorter
+than ``StepControl.min_dt`` (DFSPH and PBF: 1 ms) is not simulated but carried into the next
+one: an incompressible solver must remove a density error within its step, and over a
+microsecond that means absurd speeds.
 """
 import math
 import time
@@ -34,6 +38,7 @@ SUBSTEP = (
     "density",           # summation density, walls included
     DIVERGENCE,          # the solver's velocity-divergence systems, if any (SOLVERS below)
     "viscosity_force",   # explicit viscosity (bodies with a Viscosity component)
+    "viscosity_implicit",  # implicit viscosity (bodies with an ImplicitViscosity component)
     "xsph",              # velocity smoothing (bodies with an XSPH component)
     "stir",              # the mouse's push/pull, only while a Stirrer entity exists
     PRESSURE,            # the solver's pressure systems: they see the other forces
@@ -74,6 +79,7 @@ class FluidProcessor(esper.Processor):
         self.systems = [REGISTRY[name]() for name in substep_names(solver)]
         self.max_speed = max_speed
         self.time = 0.0
+        self.carried = 0.0          # frame time too short to simulate, added to the next frame
         self.timings: dict[str, float] = {}
         self.last_step = StepInfo(0.0, 0.0, 0, False)
 
@@ -85,7 +91,14 @@ class FluidProcessor(esper.Processor):
         for _, (fluid, _, control, vel) in bodies:
             control.max_speed = self.max_speed(vel.data, fluid.count)
         totals = {s.name: 0.0 for s in active}
-        remaining = float(frame_dt)
+        remaining = float(frame_dt) + self.carried
+        min_dt = max((c.min_dt for _, (_, _, c, _) in bodies), default=0.0)
+        if remaining < min_dt:
+            self.carried = remaining
+            self.timings = {}
+            self.last_step = StepInfo(float(frame_dt), 0.0, 0, False)
+            return self.last_step
+        self.carried = 0.0
         simulated = 0.0
         substeps = 0
         cap = min((c.max_substeps for _, (_, _, c, _) in bodies), default=1)
@@ -132,20 +145,26 @@ def solver_settings_class(solver: str):
 
 
 def substep_limit(bodies) -> float:
-    """Largest stable dt over all fluid bodies: λ h / (c + |v|max), λ √(h / |g|) (a body at
-    rest must not fall more than a fraction of h in one step) and ``max_dt``; a stirrer's
-    relaxation rate s also needs dt ≤ 0.5 / s."""
+    """Largest stable dt over all fluid bodies, the smallest of:
+
+    * λ h / (c + |v|max) — CFL on the signal speed (sound speed or √(2 g H)) plus the flow;
+    * λ √(h / a) with a = max(|g|, |a|max of the last substep) — the force limit (Monaghan
+      1992): a particle must not be accelerated across a fraction of h in one step;
+    * 0.125 h² ρ0 / μ when viscosity is explicit (``StepControl.viscous_dt``; implicit
+      viscosity has no such limit, see systems/viscosity_implicit.py);
+    * ``max_dt``; and dt ≤ 0.5 / s for a stirrer relaxing velocities at rate s."""
     limit = float("inf")
     for _, stirrer in esper.get_component(Stirrer):
         limit = min(limit, 0.5 / stirrer.strength)
     for ent, (_, kernel, control, _) in bodies:
-        limit = min(limit, control.max_dt)
+        limit = min(limit, control.max_dt, control.viscous_dt)
         eos = esper.try_component(ent, WCSPH)
         signal = (eos.sound_speed if eos is not None else control.signal_speed) + control.max_speed
         if signal > 0.0:
             limit = min(limit, control.cfl * kernel.h / signal)
         gravity = esper.try_component(ent, Gravity)
         g = float(np.sqrt(gravity.vector @ gravity.vector)) if gravity is not None else 0.0
-        if g > 0.0:
-            limit = min(limit, control.cfl * math.sqrt(kernel.h / g))
+        a = max(g, control.max_acceleration)
+        if a > 0.0:
+            limit = min(limit, control.cfl * math.sqrt(kernel.h / a))
     return limit

@@ -27,6 +27,7 @@ from .schedule import SOLVERS, FluidProcessor, StepInfo, solver_settings_class
 
 STANDARD_GRAVITY = 9.81
 STATE_EQUATIONS = {"linear": 1.0, "tait": 7.0}
+VISCOSITY_SOLVERS = ("auto", "explicit", "implicit")
 _world_ids = itertools.count()
 
 
@@ -62,6 +63,14 @@ class Simulation:
         (Müller et al. 2003's choice; measured unstable in confined water, see engine.kernels).
     xsph : XSPH velocity smoothing strength c (systems/xsph.py); default 0.02 for DFSPH and
         PBF, 0 (off: WCSPH has artificial viscosity) for WCSPH.
+    viscosity_solver : "auto" (default), "explicit" or "implicit". Explicit viscosity
+        (systems/viscosity_force.py) is cheap but stable only for dt ≤ 0.125 h² ρ0/μ, a limit
+        the substeps then obey; implicit (systems/viscosity_implicit.py, Weiler et al. 2018)
+        costs a CG solve per substep and has no limit. "auto" picks explicit when its limit is
+        no shorter than the substep the scene takes anyway (see ``_viscosity_solver``).
+    dtype : "float64" (default) or "float32" for every per-particle array (positions,
+        velocities, densities, ...): half the memory; aggregates agree within the stability
+        suite's stated tolerance (tests/test_stability.py).
     capacity : particle rows to reserve up front (they grow as needed anyway).
     """
 
@@ -69,7 +78,8 @@ class Simulation:
                  h=None, material="water", gravity=None, cfl=None, max_substeps=None,
                  max_dt=None, state_equation="linear", sound_speed=None,
                  artificial_viscosity=0.02, restitution=0.0, friction=0.0,
-                 density_kernel="spiky", solver_options=None, xsph=None, capacity=0):
+                 density_kernel="spiky", solver_options=None, xsph=None, capacity=0,
+                 viscosity_solver="auto", dtype="float64"):
         if dim not in (2, 3) or isinstance(dim, bool):
             raise ValueError(f"dim must be 2 or 3, got {dim!r}")
         box = checks.vector("domain", domain, dim)
@@ -118,6 +128,8 @@ class Simulation:
         friction = checks.number("friction", friction, non_negative=True)
         capacity = checks.integer("capacity", capacity, minimum=0)
         density_code = DENSITY_KERNELS[checks.choice("density_kernel", density_kernel, DENSITY_KERNELS)]
+        checks.choice("viscosity_solver", viscosity_solver, VISCOSITY_SOLVERS)
+        float_type = checks.float_type("dtype", dtype)
 
         self.dim = dim
         self.spacing = spacing
@@ -136,13 +148,16 @@ class Simulation:
         self._fluid = Fluid(dim=dim)
         self._domain = Domain(np.zeros(dim), box)
         self._gravity = Gravity(g)
-        self._control = StepControl(cfl=cfl, max_substeps=max_substeps, max_dt=max_dt)
+        self._control = StepControl(cfl=cfl, max_substeps=max_substeps, max_dt=max_dt,
+                                    min_dt=min(defaults["min_dt"], max_dt))
         self._rest_mass = body.rest_density / lattice_kernel_sum(spacing, h, dim, density_code)
+        self.dtype = float_type
+        f = float_type
         self._arrays = dict(
-            position=Position(np.zeros((0, dim))), velocity=Velocity(np.zeros((0, dim))),
-            mass=Mass(np.zeros(0)), ids=ParticleId(np.zeros(0, np.int64)),
-            density=Density(np.zeros(0)), pressure=Pressure(np.zeros(0)),
-            acceleration=Acceleration(np.zeros((0, dim))))
+            position=Position(np.zeros((0, dim), f)), velocity=Velocity(np.zeros((0, dim), f)),
+            mass=Mass(np.zeros(0, f)), ids=ParticleId(np.zeros(0, np.int64)),
+            density=Density(np.zeros(0, f)), pressure=Pressure(np.zeros(0, f)),
+            acceleration=Acceleration(np.zeros((0, dim), f)))
         origin, dims = grid_shape(self._domain.lo, self._domain.hi, h)
         cells = int(np.prod(dims))
         self._grid = CellGrid(origin, 1.0 / h, dims, np.zeros(cells + 1, np.int64),
@@ -160,7 +175,12 @@ class Simulation:
                       self._grid, self._neighbours, self._boundary, self._boundary_neighbours,
                       *self._arrays.values()]
         if body.viscosity > 0:
-            components.append(Viscosity(body.viscosity))
+            if self._viscosity_solver(viscosity_solver, body, solver, sound_speed) == "implicit":
+                from systems.viscosity_implicit import ImplicitViscosity
+                components.append(ImplicitViscosity(body.viscosity))
+            else:
+                components.append(Viscosity(body.viscosity))
+                self._control.viscous_dt = 0.125 * h * h * body.rest_density / body.viscosity
         if solver == "wcsph":
             self._eos = WCSPH(sound_speed or 1.0, STATE_EQUATIONS[state_equation], alpha,
                               auto_sound_speed=sound_speed is None and body.stiffness is None)
@@ -375,9 +395,24 @@ class Simulation:
             nbrs.count = np.zeros(new_cap, np.int32)
         self._fluid.capacity = new_cap
 
+    def _viscosity_solver(self, choice, body, solver, sound_speed):
+        """"explicit" or "implicit" for ``choice`` ("auto": explicit when its limit 0.125 h² ρ0/μ
+        is at least the substep the scene takes anyway — the CFL step of a fall from the
+        domain's height, or max_dt)."""
+        if choice != "auto":
+            return choice
+        c = self._control
+        height = float(self._domain.hi[1] - self._domain.lo[1])
+        signal = sound_speed or self._auto_sound_speed(height)
+        if solver != "wcsph" or body.stiffness is not None:
+            signal = math.sqrt(body.stiffness) if solver == "wcsph" else signal / 10.0
+        usual = min(c.max_dt, c.cfl * self.h / signal)
+        return "explicit" if 0.125 * self.h ** 2 * body.rest_density / body.viscosity >= usual else "implicit"
+
     def _make_boundary(self):
         pos, vol = wall_particles(self._domain.lo, self._domain.hi, self.spacing, self.h,
                                   self._kernel.density_code)
+        pos, vol = pos.astype(self.dtype), vol.astype(self.dtype)
         g = self._grid
         start = np.zeros_like(g.start)
         order = np.zeros(len(pos), np.int64)
@@ -394,8 +429,9 @@ class Simulation:
     def _update_sound_speed(self):
         """c = 10·√(2 g H) for the current fluid height H (unless c was fixed); the step
         control's signal speed √(2 g H) for the incompressible solvers."""
+        self._control.correction_speed = self._auto_sound_speed(self._fluid_height())
         if getattr(self._settings, "signal_speed_limited", False):
-            self._control.signal_speed = self._auto_sound_speed(self._fluid_height()) / 10.0
+            self._control.signal_speed = self._control.correction_speed / 10.0
         if self.solver != "wcsph" or not self._eos.auto_sound_speed:
             return
         self._eos.sound_speed = self._auto_sound_speed(self._fluid_height())

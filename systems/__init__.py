@@ -17,6 +17,7 @@ from .pbf import PBFConstraints
 from .pressure_force import PressureForce
 from .stir import Stir
 from .viscosity_force import ViscosityForce
+from .viscosity_implicit import ImplicitViscositySolve
 from .xsph import XSPHSmoothing
 
 REGISTRY = {cls.name: cls for cls in (
@@ -27,6 +28,7 @@ REGISTRY = {cls.name: cls for cls in (
     DFSPHPressure,
     PBFConstraints,
     ViscosityForce,
+    ImplicitViscositySolve,
     XSPHSmoothing,
     Stir,
     Integrate,
@@ -34,4 +36,4 @@ REGISTRY = {cls.name: cls for cls in (
 )}
 
 __all__ = ["REGISTRY", "NeighbourGrid", "Density", "PressureForce", "DFSPHDivergence",
-           "DFSPHPressure", "PBFConstraints", "ViscosityForce", "XSPHSmoothing", "Stir", "Integrate", "Collision"]
+           "DFSPHPressure", "PBFConstraints", "ViscosityForce", "ImplicitViscositySolve", "XSPHSmoothing", "Stir", "Integrate", "Collision"]

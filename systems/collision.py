@@ -21,8 +21,9 @@ class Collision(esper.Processor):
 
     def process(self, dt):
         for _, (fluid, pos, vel, domain, walls) in esper.get_components(*self.requires):
-            collide_with_box(pos.data, vel.data, fluid.count, domain.lo, domain.hi,
-                             walls.restitution, walls.friction)
+            lo, hi = domain.inner(pos.data.dtype)
+            collide_with_box(pos.data, vel.data, fluid.count, lo, hi, walls.restitution,
+                             walls.friction)
 
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)

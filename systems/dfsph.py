@@ -26,7 +26,7 @@ import numpy as np
 from engine import checks
 from engine.components import (Acceleration, BoundaryNeighbours, BoundaryParticles, Density,
                                Fluid, FluidNeighbours, Gravity, Kernel, Mass, Material,
-                               ParticleArray, Position, Pressure, Velocity)
+                               ParticleArray, Position, Pressure, StepControl, Velocity)
 from engine.kernels import FASTMATH, fixed_order_mean, spiky_gradient
 
 
@@ -85,7 +85,7 @@ class DFSPH:
 
 
 _SOLVER_COMPONENTS = (Fluid, DFSPH, Position, Velocity, Mass, Density, Pressure, Kernel, Material,
-                      FluidNeighbours, BoundaryParticles, BoundaryNeighbours)
+                      FluidNeighbours, BoundaryParticles, BoundaryNeighbours, StepControl)
 
 
 class DFSPHDivergence(esper.Processor):
@@ -95,18 +95,19 @@ class DFSPHDivergence(esper.Processor):
     requires = _SOLVER_COMPONENTS
 
     def process(self, dt):
-        for _, (fluid, s, pos, vel, mass, rho, p, kernel, material, nbrs, boundary, bnbrs) in \
-                esper.get_components(*self.requires):
+        for _, (fluid, s, pos, vel, mass, rho, p, kernel, material, nbrs, boundary, bnbrs,
+                control) in esper.get_components(*self.requires):
             s.fit(fluid.capacity, pos.data.shape[1])
             args = (pos.data, mass.data, fluid.count, nbrs.index, nbrs.count, boundary.position,
                     boundary.volume, bnbrs.index, bnbrs.count, kernel.h, kernel.spiky_grad,
                     material.rest_density)
             compute_factors(*args, rho.data, s.factor)
+            max_rate = material.rest_density * control.correction_speed / kernel.h
             if dt <= 0.0:
                 continue
-            s.divergence_iterations_used = solve(*args, rho.data, s.factor, vel.data, dt, 0, s.divergence_tolerance, 1,
-                                                 s.divergence_iterations, s.kappa, s.kappa_sum,
-                                                 s.error, None)
+            s.divergence_iterations_used = solve(
+                *args, rho.data, s.factor, vel.data, dt, 0, s.divergence_tolerance, 1,
+                s.divergence_iterations, s.kappa, s.kappa_sum, s.error, None, max_rate)
 
 
 class DFSPHPressure(esper.Processor):
@@ -115,8 +116,8 @@ class DFSPHPressure(esper.Processor):
     requires = _SOLVER_COMPONENTS + (Acceleration, Gravity, DFSPHDensityKappa)
 
     def process(self, dt):
-        for _, (fluid, s, pos, vel, mass, rho, p, kernel, material, nbrs, boundary, bnbrs, acc,
-                gravity, warm) in esper.get_components(*self.requires):
+        for _, (fluid, s, pos, vel, mass, rho, p, kernel, material, nbrs, boundary, bnbrs,
+                control, acc, gravity, warm) in esper.get_components(*self.requires):
             s.fit(fluid.capacity, pos.data.shape[1])
             n = fluid.count
             if dt <= 0.0:
@@ -126,7 +127,8 @@ class DFSPHPressure(esper.Processor):
                                  boundary.volume, bnbrs.index, bnbrs.count, kernel.h,
                                  kernel.spiky_grad, material.rest_density, rho.data, s.factor,
                                  s.v_star, dt, 1, s.tolerance, s.min_iterations,
-                                 s.max_iterations, s.kappa, s.kappa_sum, s.error, warm.data)
+                                 s.max_iterations, s.kappa, s.kappa_sum, s.error, warm.data,
+                                 material.rest_density * control.correction_speed / kernel.h)
             s.density_error_pct = finish(vel.data, acc.data, gravity.vector, rho.data,
                                          s.kappa_sum, s.error, n, dt, s.v_star, p.data)
 
@@ -168,9 +170,11 @@ def predict_velocity(vel, acc, gravity, n, dt, v_star):
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
 def _source(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad,
-            rest_density, rho, factor, vel, dt, density_mode, kappa, error):
+            rest_density, rho, factor, vel, dt, density_mode, max_rate, kappa, error):
     """Per particle: the error to remove (density: max(ρ* − ρ0, 0); divergence:
-    max(Dρ/Dt, 0)·dt) in units of ρ0, and the κ that removes it."""
+    max(Dρ/Dt, 0)·dt) in units of ρ0, and the κ that removes it. One iteration removes at most
+    ``max_rate``·dt (ρ0 c/h: no faster than sound at StepControl.correction_speed), so a tiny
+    step cannot "fix" a large compression at once (measured: 6000 m/s without)."""
     dim = pos.shape[1]
     for i in numba.prange(n):
         div = 0.0
@@ -189,11 +193,10 @@ def _source(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_
                 dv += vel[i, 2] * gz
             div += rest_density * b_volume[b] * dv
         if density_mode == 1:
-            e = max(rho[i] + dt * div - rest_density, 0.0)      # ρ* − ρ0
-            kappa[i] = e / (dt * dt) * factor[i]
+            e = min(max(rho[i] + dt * div - rest_density, 0.0), max_rate * dt)   # ρ* − ρ0
         else:
-            e = max(div, 0.0) * dt                                # Dρ/Dt · dt
-            kappa[i] = e / (dt * dt) * factor[i]
+            e = min(max(div, 0.0), max_rate) * dt                                 # Dρ/Dt · dt
+        kappa[i] = e / (dt * dt) * factor[i]
         error[i] = e / rest_density
 
 
@@ -236,7 +239,7 @@ def _accumulate(kappa_sum, kappa, n):
 
 def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad, rest_density,
           rho, factor, vel, dt, density_mode, tolerance_pct, min_iterations,
-          max_iterations, kappa, kappa_sum, error, warm):
+          max_iterations, kappa, kappa_sum, error, warm, max_rate):
     """Jacobi iterations on ``vel`` until the mean error ≤ tolerance (percent); returns the
     number of iterations. ``kappa_sum`` collects κ over the iterations.
 
@@ -256,7 +259,7 @@ def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_gr
         _correct(*args, kappa, vel, dt)
     iterations = 0
     while iterations < max_iterations:
-        _source(*args, factor, vel, dt, density_mode, kappa, error)
+        _source(*args, factor, vel, dt, density_mode, max_rate, kappa, error)
         if iterations >= min_iterations and fixed_order_mean(error, n) <= tolerance:
             break
         _correct(*args, kappa, vel, dt)

@@ -4,7 +4,7 @@ Gravity is applied here rather than by a system of its own: it is uniform, so ad
 kick costs nothing, where a separate GravityForce pass would cost a parallel region and a sweep
 over the accelerations each substep. Integrate also clears the accelerations it consumed (the
 force systems of the next substep add into them) and reports the largest speed, which sets the
-next substep's CFL time step.
+next substep's CFL time step, and the largest acceleration, which sets its force limit.
 """
 import math
 
@@ -21,24 +21,29 @@ class Integrate(esper.Processor):
 
     def process(self, dt):
         for _, (fluid, pos, vel, acc, gravity, control) in esper.get_components(*self.requires):
-            control.max_speed = symplectic_euler(pos.data, vel.data, acc.data, fluid.count,
-                                                 gravity.vector, dt)
+            control.max_speed, control.max_acceleration = symplectic_euler(
+                pos.data, vel.data, acc.data, fluid.count, gravity.vector, dt)
 
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
 def symplectic_euler(pos, vel, acc, n, gravity, dt):
     dim = pos.shape[1]
     fastest2 = 0.0
+    hardest2 = 0.0
     for i in numba.prange(n):
         v2 = 0.0
+        a2 = 0.0
         for d in range(dim):
-            v = vel[i, d] + dt * (acc[i, d] + gravity[d])
+            a = acc[i, d] + gravity[d]
+            v = vel[i, d] + dt * a
             vel[i, d] = v
             pos[i, d] += dt * v
             acc[i, d] = 0.0
             v2 += v * v
+            a2 += a * a
         fastest2 = max(fastest2, v2)
-    return math.sqrt(fastest2)
+        hardest2 = max(hardest2, a2)
+    return math.sqrt(fastest2), math.sqrt(hardest2)
 
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)

@@ -32,7 +32,7 @@ import numpy as np
 from engine import checks
 from engine.components import (Acceleration, BoundaryNeighbours, BoundaryParticles, CellGrid,
                                Density, Domain, Fluid, FluidNeighbours, Gravity, Kernel, Mass,
-                               Material, Position, Pressure, Velocity)
+                               Material, Position, Pressure, StepControl, Velocity)
 from engine.grid import gather_rows, scatter_rows, sort_by_cell
 from systems.neighbour_grid import fill_lists
 from engine.kernels import FASTMATH, fixed_order_mean, density_w, separation, spiky_gradient
@@ -78,7 +78,7 @@ class PBF:
         return s
 
     def fit(self, capacity, dim, cells, stride):
-        if self.lam.shape[0] < capacity or self.x_star.shape[1] != dim:
+        if self.neighbours is None or self.lam.shape[0] < capacity or self.x_star.shape[1] != dim:
             self.x_star = np.zeros((capacity, dim))
             self.x_start = np.zeros((capacity, dim))
             self.sorted_x = np.zeros((capacity, dim))
@@ -101,11 +101,11 @@ class PBFConstraints(esper.Processor):
     name = "pbf_constraints"
     settings = PBF
     requires = (Fluid, PBF, Position, Velocity, Mass, Density, Pressure, Acceleration, Gravity,
-                Kernel, Material, Domain, CellGrid, FluidNeighbours, BoundaryParticles)
+                Kernel, Material, Domain, CellGrid, FluidNeighbours, BoundaryParticles, StepControl)
 
     def process(self, dt):
         for _, (fluid, s, pos, vel, mass, rho, p, acc, gravity, kernel, material, domain, grid,
-                grid_nbrs, boundary) in esper.get_components(*self.requires):
+                grid_nbrs, boundary, control) in esper.get_components(*self.requires):
             if dt <= 0.0:
                 continue
             s.fit(fluid.capacity, pos.data.shape[1], grid.start.shape[0] - 1,
@@ -127,6 +127,9 @@ class PBFConstraints(esper.Processor):
             if s.stiffness_scale <= 0.0:
                 s.stiffness_scale = rest_constraint_scale(kernel)
             eps = s.relaxation * s.stiffness_scale
+            # no correction moves a particle too far at once: a tenth of h per iteration, and
+            # in all no faster than StepControl.correction_speed
+            cap = min(CORRECTION_CAP * h, control.correction_speed * dt / s.iterations)
             w_dq = density_w(kernel.density_code, (0.2 * h) ** 2, h, h * h)
             args = (s.sorted_mass, n, nbrs.index, nbrs.count, boundary.position, boundary.volume,
                     bnbrs.index, bnbrs.count, h, kernel.density_code, kernel.density_constant,
@@ -134,7 +137,7 @@ class PBFConstraints(esper.Processor):
             for k in range(s.iterations):
                 constraint_lambdas(s.sorted_x, *args, eps, s.lam, s.lam_sum, s.rho_star, k == 0)
                 apply_corrections(s.sorted_x, *args, s.lam, s.tensile_k / s.stiffness_scale, w_dq,
-                                  domain.lo, domain.hi)
+                                  domain.lo, domain.hi, cap)
             scatter_rows(s.sorted_x, s.order, n, s.x_star)
             s.density_error_pct = finish(s.x_star, s.x_start, s.lam_sum, s.rho_star, s.order,
                                          acc.data, material.rest_density, n, dt, p.data)
@@ -206,7 +209,7 @@ def constraint_lambdas(x, mass, n, index, count, b_pos, b_volume, b_index, b_cou
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
 def apply_corrections(x, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, code,
-                      c_density, c_grad, rest_density, lam, tensile_k, w_dq, lo, hi):
+                      c_density, c_grad, rest_density, lam, tensile_k, w_dq, lo, hi, cap):
     """x*ᵢ += Δxᵢ. Jacobi: all Δx from the same x*, so Δx is gathered into a row-private
     temporary before any row moves (two loops)."""
     h2 = h * h
@@ -238,7 +241,7 @@ def apply_corrections(x, mass, n, index, count, b_pos, b_volume, b_index, b_coun
         delta[i, 1] = ay
         if dim == 3:
             delta[i, 2] = az
-    limit2 = (CORRECTION_CAP * h) ** 2   # no correction moves a particle too far at once
+    limit2 = cap * cap
     for i in numba.prange(n):
         d2 = 0.0
         for d in range(dim):

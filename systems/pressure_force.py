@@ -19,7 +19,7 @@ import numpy as np
 from engine.components import (Acceleration, BoundaryNeighbours, BoundaryParticles, Density,
                                Fluid, FluidNeighbours, Kernel, Mass, Material, Position,
                                Pressure, Velocity, WCSPH)
-from engine.kernels import FASTMATH, separation, spiky_grad_factor
+from engine.kernels import COINCIDENT, FASTMATH, coincident_direction, separation, spiky_grad_factor
 
 
 class PressureForce(esper.Processor):
@@ -60,7 +60,7 @@ def wcsph_pressure_force(pos, vel, mass, rho, n, index, count, b_pos, b_volume, 
     three_d = pos.shape[1] == 3
     h_smooth = 0.5 * h                       # Monaghan's h is half the support
     eps2 = 0.01 * h_smooth * h_smooth
-    r_min = 1e-6 * h
+    r_min = COINCIDENT * h
     # Monaghan: Πᵢⱼ = −α c h_s (vᵢⱼ·xᵢⱼ) / ((r² + 0.01 h_s²) ρ̄ᵢⱼ) when approaching, ρ̄ the mean
     av = -2.0 * alpha * sound_speed * h_smooth
     for i in numba.prange(n):
@@ -74,10 +74,11 @@ def wcsph_pressure_force(pos, vel, mass, rho, n, index, count, b_pos, b_volume, 
                 continue
             dx, dy, dz, r2 = separation(pos, i, pos, j)
             if r2 < r_min * r_min:
-                # coincident particles: push apart along x, oppositely for the two of a pair
-                dx = r_min if i > j else -r_min
-                dy = 0.0
-                dz = 0.0
+                # coincident particles: push apart, oppositely for the two of a pair
+                ux, uy, uz = coincident_direction(i, j, pos.shape[1])
+                dx = ux * r_min
+                dy = uy * r_min
+                dz = uz * r_min
                 r2 = r_min * r_min
             r = math.sqrt(r2)
             g = spiky_grad_factor(r, h, c_grad)

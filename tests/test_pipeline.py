@@ -67,13 +67,13 @@ def test_timings_name_every_system_that_ran_and_only_those():
     sim = scenes.dam_break(spacing=0.1)
     sim.step(1 / 60)
     assert list(sim.timings) == SYSTEMS
-    assert substep_names("wcsph") == SYSTEMS[:3] + ["xsph", "stir"] + SYSTEMS[3:]
+    assert substep_names("wcsph") == SYSTEMS[:3] + ["viscosity_implicit", "xsph", "stir"] + SYSTEMS[3:]
     assert all(ms >= 0 for ms in sim.timings.values())
     dry = Simulation(domain=(1.0, 1.0), spacing=0.05,
                      material=materials.FluidMaterial("inviscid", 1000.0, viscosity=0.0))
     dry.add_block((0, 0), (0.5, 0.5))
     dry.step(1 / 60)
-    assert "viscosity_force" not in dry.timings
+    assert "viscosity_force" not in dry.timings and "viscosity_implicit" not in dry.timings
 
 
 def run_dam_break(threads, solver):

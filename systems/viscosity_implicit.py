@@ -1,0 +1,265 @@
+"""ImplicitViscosity: backward-Euler viscosity solved by conjugate gradients (Weiler, Koschier,
+Brand & Bender 2018, "A Physically Consistent Implicit Viscosity Solver for SPH Fluids",
+Computer Graphics Forum 37(2)).
+
+Weiler et al.'s Laplacian of the velocity, with vᵢⱼ = vᵢ − vⱼ and xᵢⱼ = xᵢ − xⱼ,
+
+    ∇²vᵢ = 2(d+2) Σⱼ (mⱼ/ρⱼ) (vᵢⱼ·xᵢⱼ) / (|xᵢⱼ|² + 0.01h²) ∇Wᵢⱼ,
+
+is solved implicitly for the velocity v at the end of the substep:
+
+    mᵢ vᵢ − dt mᵢ (μ/ρᵢ) ∇²vᵢ = mᵢ v*ᵢ,     v*ᵢ = vᵢ + dt (aᵢ + g)
+
+(v* includes gravity and the forces so far, so viscosity also resists what they add this step.)
+
+Multiplied by mᵢ the matrix is symmetric positive definite (the pair weight
+−2(d+2) μ mᵢ mⱼ/(ρᵢρⱼ) ∇W/(r² + 0.01h²) is symmetric and ≥ 0), so plain conjugate gradients
+with a Jacobi preconditioner converge for any μ and dt: honey (μ = 1e4 Pa·s) stays stable at
+game time steps, where explicit viscosity would need dt ≤ 0.125 h² ρ/μ (≈ 1e-4 s). Walls are
+no-slip: each wall particle acts as still fluid of density ρ0 (it only adds to the diagonal).
+
+The solution v is handed to Integrate as the acceleration aᵢ = (v − vᵢ)/dt − g, so the pressure
+solvers see it like any other force. CG's dot products are summed per fixed block of rows and
+then in block order, so the iteration count and result do not depend on the thread count.
+Runs only on bodies with an ImplicitViscosity component (``Simulation`` attaches it instead of
+``Viscosity`` when explicit viscosity would limit the time step; see ``viscosity_solver``).
+"""
+from dataclasses import dataclass, field
+
+import esper
+import numba
+import numpy as np
+
+from engine.components import (Acceleration, BoundaryNeighbours, BoundaryParticles, Density,
+                               Fluid, FluidNeighbours, Gravity, Kernel, Mass, Position, Velocity)
+from engine.kernels import FASTMATH, separation, spiky_grad_factor
+
+BLOCK = 256   # rows per partial sum of a dot product (fixed: sums must not follow the threads)
+
+
+@dataclass(eq=False)
+class ImplicitViscosity:
+    """Dynamic viscosity μ (Pa·s) solved implicitly; CG stops when the residual is below
+    ``tolerance`` × |M v*| (or a velocity residual of ``floor`` m/s RMS, whichever is looser),
+    or after ``max_iterations``. ``iterations`` and ``residual`` report the last solve."""
+    dynamic: float
+    tolerance: float = 1e-3
+    max_iterations: int = 100
+    floor: float = 1e-6
+    iterations: int = 0
+    residual: float = 0.0
+    scratch: dict = field(default_factory=dict)
+
+    def fit(self, capacity, dim):
+        """Scratch arrays for ``capacity`` rows (grown, never shrunk): x, r, z, p, A·p, the
+        Jacobi diagonal and the per-block partial sums."""
+        x = self.scratch.get("x")
+        if x is None or x.shape[0] < capacity or x.shape[1] != dim:
+            for key in ("x", "r", "z", "p", "ap", "diag"):
+                self.scratch[key] = np.zeros((capacity, dim))
+            self.scratch["partial"] = np.zeros((capacity // BLOCK + 1, 2))
+        return self.scratch
+
+
+class ImplicitViscositySolve(esper.Processor):
+    name = "viscosity_implicit"
+    requires = (Fluid, ImplicitViscosity, Position, Velocity, Mass, Density, Acceleration,
+                Kernel, FluidNeighbours, BoundaryParticles, BoundaryNeighbours, Gravity)
+
+    def process(self, dt):
+        if dt <= 0.0:
+            return
+        for _, (fluid, visc, pos, vel, mass, rho, acc, kernel, nbrs, boundary, bnbrs, gravity) in esper.get_components(*self.requires):
+            if fluid.count == 0:
+                continue
+            s = visc.fit(fluid.capacity, pos.data.shape[1])
+            visc.iterations, visc.residual = solve(
+                pos.data, vel.data, mass.data, rho.data, fluid.count, nbrs.index, nbrs.count,
+                boundary.position, boundary.volume, bnbrs.index, bnbrs.count, kernel.h,
+                kernel.spiky_grad, visc.dynamic, dt, visc.tolerance,
+                visc.floor, visc.max_iterations, s["x"], s["r"], s["z"], s["p"], s["ap"],
+                s["diag"], s["partial"], acc.data, gravity.vector)
+
+
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def pair_weight(pos, i, other, j, h, c_grad):
+    """w ≥ 0 and the separation: the pair's matrix block is w · xᵢⱼ xᵢⱼᵀ (times masses, μ and
+    the factor 2(d+2) applied by the caller)."""
+    dx, dy, dz, r2 = separation(pos, i, other, j)
+    if r2 <= 0.0 or r2 >= h * h:
+        return 0.0, dx, dy, dz
+    f = spiky_grad_factor(np.sqrt(r2), h, c_grad)     # ∇W = f x, f < 0
+    return -f / (r2 + 0.01 * h * h), dx, dy, dz
+
+
+@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+def apply_matrix(pos, mass, rho, n, index, count, bpos, bvol, bindex, bcount, h, c_grad, coeff,
+                 vec, out, diag, want_diag, partial):
+    """out = A·vec with A = M + dt L (coeff = dt · 2(d+2) μ); also the Jacobi diagonal when
+    ``want_diag``; partial[b, 0] = Σ_{rows of block b} vec·out."""
+    dim = pos.shape[1]
+    blocks = (n + BLOCK - 1) // BLOCK
+    for b in numba.prange(blocks):
+        dot = 0.0
+        for i in range(b * BLOCK, min(n, (b + 1) * BLOCK)):
+            ox = 0.0
+            oy = 0.0
+            oz = 0.0
+            d0 = 0.0
+            d1 = 0.0
+            d2 = 0.0
+            ci = coeff * mass[i] / rho[i]
+            for k in range(count[i]):
+                j = index[i, k]
+                if j == i:
+                    continue
+                w, dx, dy, dz = pair_weight(pos, i, pos, j, h, c_grad)
+                w *= ci * mass[j] / rho[j]
+                proj = dx * (vec[i, 0] - vec[j, 0]) + dy * (vec[i, 1] - vec[j, 1])
+                if dim == 3:
+                    proj += dz * (vec[i, 2] - vec[j, 2])
+                ox += w * proj * dx
+                oy += w * proj * dy
+                oz += w * proj * dz
+                d0 += w * dx * dx
+                d1 += w * dy * dy
+                d2 += w * dz * dz
+            for k in range(bcount[i]):      # no-slip walls: still fluid at rest density
+                j = bindex[i, k]
+                w, dx, dy, dz = pair_weight(pos, i, bpos, j, h, c_grad)
+                w *= ci * bvol[j]
+                proj = dx * vec[i, 0] + dy * vec[i, 1]
+                if dim == 3:
+                    proj += dz * vec[i, 2]
+                ox += w * proj * dx
+                oy += w * proj * dy
+                oz += w * proj * dz
+                d0 += w * dx * dx
+                d1 += w * dy * dy
+                d2 += w * dz * dz
+            m = mass[i]
+            out[i, 0] = m * vec[i, 0] + ox
+            out[i, 1] = m * vec[i, 1] + oy
+            dot += vec[i, 0] * out[i, 0] + vec[i, 1] * out[i, 1]
+            if want_diag:
+                diag[i, 0] = m + d0
+                diag[i, 1] = m + d1
+            if dim == 3:
+                out[i, 2] = m * vec[i, 2] + oz
+                dot += vec[i, 2] * out[i, 2]
+                if want_diag:
+                    diag[i, 2] = m + d2
+        partial[b, 0] = dot
+
+
+@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+def start(v_star, mass, n, ax, r, z, p, diag, partial):
+    """r = M v* − A x (ax = A x), z = D⁻¹ r, p = z; partial sums of r·z and |M v*|²."""
+    dim = v_star.shape[1]
+    blocks = (n + BLOCK - 1) // BLOCK
+    for b in numba.prange(blocks):
+        rz = 0.0
+        bb = 0.0
+        for i in range(b * BLOCK, min(n, (b + 1) * BLOCK)):
+            for d in range(dim):
+                rhs = mass[i] * v_star[i, d]
+                r[i, d] = rhs - ax[i, d]
+                z[i, d] = r[i, d] / diag[i, d]
+                p[i, d] = z[i, d]
+                rz += r[i, d] * z[i, d]
+                bb += rhs * rhs
+        partial[b, 0] = rz
+        partial[b, 1] = bb
+
+
+@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+def advance(n, alpha, x, r, z, p, ap, diag, partial):
+    """x += α p, r −= α A p, z = D⁻¹ r; partial sums of r·z and r·r."""
+    dim = x.shape[1]
+    blocks = (n + BLOCK - 1) // BLOCK
+    for b in numba.prange(blocks):
+        rz = 0.0
+        rr = 0.0
+        for i in range(b * BLOCK, min(n, (b + 1) * BLOCK)):
+            for d in range(dim):
+                x[i, d] += alpha * p[i, d]
+                r[i, d] -= alpha * ap[i, d]
+                z[i, d] = r[i, d] / diag[i, d]
+                rz += r[i, d] * z[i, d]
+                rr += r[i, d] * r[i, d]
+        partial[b, 0] = rz
+        partial[b, 1] = rr
+
+
+@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+def new_direction(n, beta, z, p):
+    dim = z.shape[1]
+    for i in numba.prange(n):
+        for d in range(dim):
+            p[i, d] = z[i, d] + beta * p[i, d]
+
+
+@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+def predict(vel, acc, gravity, n, dt, x):
+    """x = v* = v + dt (a + g): the right-hand side and the starting guess."""
+    dim = vel.shape[1]
+    for i in numba.prange(n):
+        for d in range(dim):
+            x[i, d] = vel[i, d] + dt * (acc[i, d] + gravity[d])
+
+
+@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+def hand_over(vel, n, x, gravity, inv_dt, acc):
+    """aᵢ = (xᵢ − vᵢ)/dt − g: Integrate's v += dt (a + g) then lands on the solved velocity."""
+    dim = vel.shape[1]
+    for i in numba.prange(n):
+        for d in range(dim):
+            acc[i, d] = (x[i, d] - vel[i, d]) * inv_dt - gravity[d]
+
+
+@numba.njit(cache=True)
+def block_sum(partial, n, column):
+    """Σ of the per-block partial sums, in block order (independent of the thread count)."""
+    total = 0.0
+    for b in range((n + BLOCK - 1) // BLOCK):
+        total += partial[b, column]
+    return total
+
+
+@numba.njit(cache=True)
+def solve(pos, vel, mass, rho, n, index, count, bpos, bvol, bindex, bcount, h, c_grad, mu, dt,
+          tolerance, floor, max_iterations, x, r, z, p, ap, diag, partial, acc, gravity):
+    """Preconditioned CG on (M + dt L) v = M v*, started from v*. Returns (iterations,
+    relative residual)."""
+    dim = pos.shape[1]
+    coeff = dt * 2.0 * (dim + 2) * mu
+    predict(vel, acc, gravity, n, dt, x)
+    apply_matrix(pos, mass, rho, n, index, count, bpos, bvol, bindex, bcount, h, c_grad, coeff,
+                 x, ap, diag, True, partial)
+    start(x, mass, n, ap, r, z, p, diag, partial)
+    rz = block_sum(partial, n, 0)
+    bb = block_sum(partial, n, 1)
+    mean_mass = 0.0
+    for i in range(n):
+        mean_mass += mass[i]
+    mean_mass /= n
+    target = max(tolerance * tolerance * bb, (floor * mean_mass) ** 2 * n * dim)
+    rr = 0.0
+    for i in range(n):
+        for d in range(dim):
+            rr += r[i, d] * r[i, d]
+    iterations = 0
+    while rr > target and iterations < max_iterations:
+        apply_matrix(pos, mass, rho, n, index, count, bpos, bvol, bindex, bcount, h, c_grad,
+                     coeff, p, ap, diag, False, partial)
+        pap = block_sum(partial, n, 0)
+        if pap <= 0.0:
+            break
+        advance(n, rz / pap, x, r, z, p, ap, diag, partial)
+        rz_new = block_sum(partial, n, 0)
+        rr = block_sum(partial, n, 1)
+        new_direction(n, rz_new / rz if rz > 0.0 else 0.0, z, p)
+        rz = rz_new
+        iterations += 1
+    hand_over(vel, n, x, gravity, 1.0 / dt, acc)
+    return iterations, np.sqrt(rr / bb) if bb > 0.0 else 0.0
