@@ -219,6 +219,8 @@ class Simulation:
             raise ValueError(f"block hi {hi.tolist()} must exceed lo {lo.tolist()} on every axis")
         self._check_material(material)
         vel = np.zeros(self.dim) if velocity is None else checks.vector("velocity", velocity, self.dim)
+        if not isinstance(hydrostatic, bool):
+            raise TypeError(f"hydrostatic must be True or False, got {hydrostatic!r}")
         clipped_lo = np.maximum(lo, self._domain.lo)
         clipped_hi = np.minimum(hi, self._domain.hi)
         if np.any(clipped_hi <= clipped_lo):
@@ -299,7 +301,11 @@ class Simulation:
 
     def component(self, kind):
         """The fluid entity's component of type ``kind`` (engine.components)."""
+        if not isinstance(kind, type):
+            raise TypeError(f"component takes a component class, got {kind!r}")
         with self._in_world():
+            if not esper.has_component(self._entity, kind):
+                raise ValueError(f"this fluid has no {kind.__name__} component")
             return esper.component_for_entity(self._entity, kind)
 
     def close(self):

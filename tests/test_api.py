@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+import engine
 from engine import Simulation, materials, scenes
 
 
@@ -76,6 +77,8 @@ BAD_CONSTRUCTORS = [
     (dict(solver="pbf", solver_options=dict(iterations=0)), "iterations"),
     (dict(solver="dfsph", solver_options=dict(tolerance=-1.0)), "tolerance"),
     (dict(solver_options=[1, 2]), "solver_options"),
+    (dict(dtype="float16"), "dtype"), (dict(dtype=int), "dtype"),
+    (dict(viscosity_solver="magic"), "viscosity_solver"),
 ]
 
 
@@ -102,6 +105,12 @@ def bad_calls(sim):
         (lambda: sim.step(0.0), "frame_dt"), (lambda: sim.step(-1 / 60), "frame_dt"),
         (lambda: sim.step(math.nan), "frame_dt"), (lambda: sim.step("fast"), "frame_dt"),
         (lambda: sim.tick("teleport"), "system"), (lambda: sim.tick("density", -1.0), "dt"),
+        (lambda: sim.tick("density", math.nan), "dt"),
+        (lambda: sim.add_block((0, 0), (0.5, 0.5), hydrostatic="yes"), "hydrostatic"),
+        (lambda: sim.add_particles([0.5, 0.5]), "positions"),
+        (lambda: sim.add_particles([["a", "b"]]), "positions"),
+        (lambda: sim.component(int), "no int"), (lambda: sim.component("Position"), "component"),
+        (lambda: engine.embed(sim, "first"), "priority"), (lambda: engine.embed(42), "Simulation"),
         (lambda: sim.stir((math.nan, 0.5)), "position"),
         (lambda: sim.stir((0.5, 0.5), radius=0.0), "radius"),
         (lambda: sim.stir((0.5, 0.5), velocity=(1.0,)), "velocity"),
