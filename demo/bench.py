@@ -60,6 +60,9 @@ def probe(path, n):
         return None
     spec = importlib.util.spec_from_file_location("limit_probe", path)
     module = importlib.util.module_from_spec(spec)
+    # registered, so numba's cache records a module it can import again (unregistered, the
+    # cache names "<dynamic>" and the next run fails to load it)
+    sys.modules.setdefault("limit_probe", module)
     spec.loader.exec_module(module)
     import numpy as np
     out = io.StringIO()
