@@ -61,7 +61,7 @@ def rows(name, value, dim, count=None):
 def float_type(name, value):
     """np.float32 or np.float64 (as a dtype) from a dtype, a type or its name."""
     try:
-        dt = np.dtype(value)
+        dt = None if value is None else np.dtype(value)
     except TypeError:
         dt = None
     if dt not in (np.dtype(np.float32), np.dtype(np.float64)) or isinstance(value, bool):

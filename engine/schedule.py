@@ -57,7 +57,9 @@ SOLVERS = {
 class StepInfo(NamedTuple):
     """What one ``step(frame_dt)`` did."""
     frame_dt: float        # the time asked for
-    simulated: float       # the time integrated (< frame_dt only in slow motion)
+    # the time integrated: < frame_dt in slow motion; 0 for a frame shorter than min_dt,
+    # whose time the next frame integrates too (then > frame_dt)
+    simulated: float
     substeps: int
     slow_motion: bool
 

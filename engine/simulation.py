@@ -68,8 +68,8 @@ class Simulation:
         the substeps then obey; implicit (systems/viscosity_implicit.py, Weiler et al. 2018)
         costs a CG solve per substep and has no limit. "auto" picks explicit when its limit is
         no shorter than the substep the scene takes anyway (see ``_viscosity_solver``).
-    dtype : "float64" (default) or "float32" for every per-particle array (positions,
-        velocities, densities, ...): half the memory; aggregates agree within the stability
+    dtype : "float64" (default) or "float32" for positions, velocities, masses, densities,
+        pressures and accelerations (solver scratch stays float64): half the memory; aggregates agree within the stability
         suite's stated tolerance (tests/test_stability.py).
     capacity : particle rows to reserve up front (they grow as needed anyway).
     """
@@ -368,6 +368,8 @@ class Simulation:
         self._reserve(n0 + k)
         a = self._arrays
         a["position"].data[n0:n0 + k] = points
+        lo, hi = self._domain.inner(self.dtype)     # a wall position rounded in float32 stays in
+        np.clip(a["position"].data[n0:n0 + k], lo, hi, out=a["position"].data[n0:n0 + k])
         a["velocity"].data[n0:n0 + k] = velocities
         a["mass"].data[n0:n0 + k] = self._rest_mass
         a["ids"].data[n0:n0 + k] = np.arange(self._fluid.next_id, self._fluid.next_id + k)
@@ -403,8 +405,9 @@ class Simulation:
 
     def _viscosity_solver(self, choice, body, solver, sound_speed):
         """"explicit" or "implicit" for ``choice`` ("auto": explicit when its limit 0.125 h² ρ0/μ
-        is at least the substep the scene takes anyway — the CFL step of a fall from the
-        domain's height, or max_dt)."""
+        is at least an estimate of the substep the scene takes anyway — the CFL step at rest
+        for the domain's height, or max_dt; the force limit and the flow's speed are left out,
+        so explicit may still shorten some substeps, which stays stable)."""
         if choice != "auto":
             return choice
         c = self._control

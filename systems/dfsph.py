@@ -102,7 +102,8 @@ class DFSPHDivergence(esper.Processor):
                     boundary.volume, bnbrs.index, bnbrs.count, kernel.h, kernel.spiky_grad,
                     material.rest_density)
             compute_factors(*args, rho.data, s.factor)
-            max_rate = material.rest_density * control.correction_speed / kernel.h
+            max_rate = (material.rest_density * control.correction_speed / kernel.h
+                        / s.divergence_iterations)
             if dt <= 0.0:
                 continue
             s.divergence_iterations_used = solve(
@@ -128,7 +129,8 @@ class DFSPHPressure(esper.Processor):
                                  kernel.spiky_grad, material.rest_density, rho.data, s.factor,
                                  s.v_star, dt, 1, s.tolerance, s.min_iterations,
                                  s.max_iterations, s.kappa, s.kappa_sum, s.error, warm.data,
-                                 material.rest_density * control.correction_speed / kernel.h)
+                                 material.rest_density * control.correction_speed / kernel.h
+                                 / s.max_iterations)
             s.density_error_pct = finish(vel.data, acc.data, gravity.vector, rho.data,
                                          s.kappa_sum, s.error, n, dt, s.v_star, p.data)
 
@@ -173,8 +175,9 @@ def _source(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_
             rest_density, rho, factor, vel, dt, density_mode, max_rate, kappa, error):
     """Per particle: the error to remove (density: max(ρ* − ρ0, 0); divergence:
     max(Dρ/Dt, 0)·dt) in units of ρ0, and the κ that removes it. One iteration removes at most
-    ``max_rate``·dt (ρ0 c/h: no faster than sound at StepControl.correction_speed), so a tiny
-    step cannot "fix" a large compression at once (measured: 6000 m/s without)."""
+    ``max_rate``·dt, ρ0 c/(h · max iterations), so that all iterations of a step together
+    correct no faster than sound at StepControl.correction_speed (the warm start is not
+    capped): a tiny step cannot "fix" a large compression at once (measured: 6000 m/s)."""
     dim = pos.shape[1]
     for i in numba.prange(n):
         div = 0.0

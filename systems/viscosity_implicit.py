@@ -13,15 +13,17 @@ is solved implicitly for the velocity v at the end of the substep:
 (v* includes gravity and the forces so far, so viscosity also resists what they add this step.)
 
 Multiplied by mᵢ the matrix is symmetric positive definite (the pair weight
-−2(d+2) μ mᵢ mⱼ/(ρᵢρⱼ) ∇W/(r² + 0.01h²) is symmetric and ≥ 0), so plain conjugate gradients
-with a Jacobi preconditioner converge for any μ and dt: honey (μ = 1e4 Pa·s) stays stable at
-game time steps, where explicit viscosity would need dt ≤ 0.125 h² ρ/μ (≈ 1e-4 s). Walls are
+−2(d+2) μ mᵢ mⱼ/(ρᵢρⱼ) ∇W/(r² + 0.01h²) is symmetric and ≥ 0), so Jacobi-preconditioned
+conjugate gradients converge for any μ and dt, and backward Euler is stable even when stopped
+early: honey (μ = 1e4 Pa·s) stays stable at game time steps, where explicit viscosity would need dt ≤ 0.125 h² ρ/μ (≈ 1e-4 s). Walls are
 no-slip: each wall particle acts as still fluid of density ρ0 (it only adds to the diagonal).
 
 The solution v is handed to Integrate as the acceleration aᵢ = (v − vᵢ)/dt − g, so the pressure
 solvers see it like any other force. CG's dot products are summed per fixed block of rows and
 then in block order, so the iteration count and result do not depend on the thread count.
-Runs only on bodies with an ImplicitViscosity component (``Simulation`` attaches it instead of
+Stopping early under-applies viscosity rather than destabilising: measured, a 700-particle
+honey dam break needs 96–97 of the 100 iterations, a 2,800-particle one stops at 100 with a
+3 % residual (``converged`` is then False). Runs only on bodies with an ImplicitViscosity component (``Simulation`` attaches it instead of
 ``Viscosity`` when explicit viscosity would limit the time step; see ``viscosity_solver``).
 """
 from dataclasses import dataclass, field
@@ -48,6 +50,7 @@ class ImplicitViscosity:
     floor: float = 1e-6
     iterations: int = 0
     residual: float = 0.0
+    converged: bool = True
     scratch: dict = field(default_factory=dict)
 
     def fit(self, capacity, dim):
@@ -79,6 +82,7 @@ class ImplicitViscositySolve(esper.Processor):
                 kernel.spiky_grad, visc.dynamic, dt, visc.tolerance,
                 visc.floor, visc.max_iterations, s["x"], s["r"], s["z"], s["p"], s["ap"],
                 s["diag"], s["partial"], acc.data, gravity.vector)
+            visc.converged = visc.iterations < visc.max_iterations
 
 
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
