@@ -31,6 +31,8 @@ class FluidMaterial:
 
 MATERIALS = {
     "water": FluidMaterial("water", rest_density=1000.0, viscosity=1e-3),
+    # the original design's "honey": 1e4 Pa·s (real honey is 2–10 Pa·s); needs implicit viscosity
+    "honey": FluidMaterial("honey", rest_density=1420.0, viscosity=1e4),
 }
 
 

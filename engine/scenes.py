@@ -5,6 +5,7 @@ takes ``particles=N`` as an alternative to ``spacing``: the spacing is then chos
 scene's fluid holds about N particles. Any other keyword goes to ``Simulation``.
 """
 import math
+import pathlib
 
 from .simulation import Simulation
 
@@ -66,8 +67,23 @@ SCENES = {
 }
 
 
+def names():
+    """Every scene ``build`` knows by name: the Python builders and the built-in scene files."""
+    from . import scene_file
+    return sorted(set(SCENES) | set(scene_file.built_in()))
+
+
 def build(name, **overrides) -> Simulation:
-    """The scene ``name`` (a key of SCENES) built with ``overrides``."""
-    if name not in SCENES:
-        raise ValueError(f"unknown scene {name!r}; known: {sorted(SCENES)}")
-    return SCENES[name](**overrides)
+    """The scene ``name`` built with ``overrides``: a Python builder of SCENES, a built-in scene
+    file (engine/scene_files/<name>.toml), or the path of a scene file (engine.scene_file)."""
+    from . import scene_file
+    if not isinstance(name, (str, pathlib.Path)):
+        raise TypeError(f"scene must be a name or a path, got {name!r}")
+    if name in SCENES:
+        return SCENES[name](**overrides)
+    files = scene_file.built_in()
+    if name in files:
+        return scene_file.load(files[name], **overrides)
+    if str(name).endswith(".toml"):
+        return scene_file.load(name, **overrides)
+    raise ValueError(f"unknown scene {name!r}; known: {names()} (or a path to a .toml scene file)")

@@ -32,8 +32,12 @@ from .components import WCSPH, Fluid, Gravity, Kernel, StepControl, Stirrer, Vel
 
 DIVERGENCE = "<divergence>"
 PRESSURE = "<pressure>"
+SOURCES = "<sources>"
+FORCES = "<forces>"
+SLOTS = (SOURCES, DIVERGENCE, FORCES, PRESSURE)
 
 SUBSTEP = (
+    SOURCES,             # effects that add or remove particles (emitters, drains, ...)
     "neighbour_grid",    # sort by cell, reorder, neighbour lists
     "density",           # summation density, walls included
     DIVERGENCE,          # the solver's velocity-divergence systems, if any (SOLVERS below)
@@ -41,6 +45,7 @@ SUBSTEP = (
     "viscosity_implicit",  # implicit viscosity (bodies with an ImplicitViscosity component)
     "xsph",              # velocity smoothing (bodies with an XSPH component)
     "stir",              # the mouse's push/pull, only while a Stirrer entity exists
+    FORCES,              # effects' non-pressure forces (surface tension, ...)
     PRESSURE,            # the solver's pressure systems: they see the other forces
     "integrate",         # symplectic Euler + gravity
     "collision",         # walls: nobody leaves the box
@@ -126,11 +131,16 @@ class FluidProcessor(esper.Processor):
 
 
 def substep_names(solver: str) -> list[str]:
-    """The systems of one substep for ``solver``, in order."""
-    slots = SOLVERS[solver]
+    """The systems of one substep for ``solver``, in order. The SOURCES and FORCES slots take
+    every registered system whose class says ``stage = SOURCES`` (or FORCES), in registration
+    order: an effect is one file and one line in systems/__init__.py, nothing here."""
+    from systems import REGISTRY
+    slots = dict(SOLVERS[solver])
+    for stage in (SOURCES, FORCES):
+        slots[stage] = tuple(n for n, cls in REGISTRY.items() if getattr(cls, "stage", None) == stage)
     names = []
     for name in SUBSTEP:
-        names.extend(slots.get(name, ()) if name in (DIVERGENCE, PRESSURE) else (name,))
+        names.extend(slots.get(name, ()) if name in SLOTS else (name,))
     return names
 
 

@@ -11,7 +11,7 @@ import math
 import esper
 import numpy as np
 
-from . import checks
+from . import checks, particles
 from .boundary import wall_particles
 from .lattice import lattice_kernel_sum, spiky_gradient_normalisation
 from .components import (WCSPH, Acceleration, BoundaryNeighbours, BoundaryParticles, CellGrid,
@@ -63,6 +63,8 @@ class Simulation:
         (Müller et al. 2003's choice; measured unstable in confined water, see engine.kernels).
     xsph : XSPH velocity smoothing strength c (systems/xsph.py); default 0.02 for DFSPH and
         PBF, 0 (off: WCSPH has artificial viscosity) for WCSPH.
+    viscosity : simulate the material's viscosity (default True; scene files turn it on with
+        an ``[effects.viscosity]`` table, see engine.scene_file).
     viscosity_solver : "auto" (default), "explicit" or "implicit". Explicit viscosity
         (systems/viscosity_force.py) is cheap but stable only for dt ≤ 0.125 h² ρ0/μ, a limit
         the substeps then obey; implicit (systems/viscosity_implicit.py, Weiler et al. 2018)
@@ -79,7 +81,7 @@ class Simulation:
                  max_dt=None, state_equation="linear", sound_speed=None,
                  artificial_viscosity=0.02, restitution=0.0, friction=0.0,
                  density_kernel="spiky", solver_options=None, xsph=None, capacity=0,
-                 viscosity_solver="auto", dtype="float64"):
+                 viscosity_solver="auto", dtype="float64", viscosity=True):
         if dim not in (2, 3) or isinstance(dim, bool):
             raise ValueError(f"dim must be 2 or 3, got {dim!r}")
         box = checks.vector("domain", domain, dim)
@@ -174,13 +176,14 @@ class Simulation:
                       self._domain, Walls(restitution, friction), self._gravity, self._control,
                       self._grid, self._neighbours, self._boundary, self._boundary_neighbours,
                       *self._arrays.values()]
-        if body.viscosity > 0:
-            if self._viscosity_solver(viscosity_solver, body, solver, sound_speed) == "implicit":
-                from systems.viscosity_implicit import ImplicitViscosity
-                components.append(ImplicitViscosity(body.viscosity))
-            else:
-                components.append(Viscosity(body.viscosity))
-                self._control.viscous_dt = 0.125 * h * h * body.rest_density / body.viscosity
+        if not isinstance(viscosity, bool):
+            raise TypeError(f"viscosity must be True or False, got {viscosity!r}")
+        self._sound_speed_given = sound_speed
+        self._planned_height = 0.0
+        self._effects = []
+        if viscosity and body.viscosity > 0:
+            components.append(self._viscosity_component(viscosity_solver))
+            self._effects.append("viscosity")
         if solver == "wcsph":
             self._eos = WCSPH(sound_speed or 1.0, STATE_EQUATIONS[state_equation], alpha,
                               auto_sound_speed=sound_speed is None and body.stiffness is None)
@@ -259,6 +262,47 @@ class Simulation:
         frame_dt = checks.number("frame_dt", frame_dt, positive=True)
         with self._in_world():
             return self._processor.process(frame_dt)
+
+    def add_effect(self, name, **params):
+        """Attach the effect ``name`` (a key of systems.EFFECTS: "viscosity", "emitter",
+        "drain", "gravity", "stir", ...) with its parameters; returns what it attached. A
+        body without an effect never runs its system."""
+        from systems import EFFECTS
+        checks.choice("effect", name, EFFECTS)
+        try:
+            attached = EFFECTS[name].attach(self, **params)
+        except TypeError as error:
+            raise TypeError(f"effect {name!r}: {error}") from None
+        self._effects.append(name)
+        return attached
+
+    effects = property(lambda self: list(self._effects), doc="Names of the effects added.")
+
+    def detach(self, kind):
+        """Take the component of type ``kind`` off the fluid's entity, if it has one."""
+        with self._in_world():
+            if esper.has_component(self._entity, kind):
+                esper.remove_component(self._entity, kind)
+
+    def attach(self, component):
+        """Put ``component`` on the fluid's entity (for effects' ``attach``); replaces one of
+        the same type."""
+        with self._in_world():
+            esper.add_component(self._entity, component)
+        return component
+
+    def set_gravity(self, vector):
+        """Change the body's gravity (m/s²) in place."""
+        self._gravity.vector[:] = checks.vector("gravity", vector, self.dim)
+        self._update_sound_speed()
+
+    def plan_height(self, height):
+        """Tell the body that fluid will reach ``height`` m above the floor (an emitter):
+        sound speed and time steps are set for it now."""
+        self._planned_height = max(self._planned_height, checks.number("height", height, non_negative=True))
+        self._update_sound_speed()
+
+    particle_mass = property(lambda self: self._rest_mass, doc="Mass of a new particle (kg).")
 
     def stir(self, position, velocity=None, radius=0.25, strength=30.0, mode="push"):
         """Put a stirrer (the mouse's hand) in the water, or move the one there: ``push``
@@ -363,45 +407,27 @@ class Simulation:
                              f"{self._material.name!r}: one material per Simulation")
 
     def _append(self, points, velocities):
-        n0 = self._fluid.count
-        k = len(points)
-        self._reserve(n0 + k)
-        a = self._arrays
-        a["position"].data[n0:n0 + k] = points
-        lo, hi = self._domain.inner(self.dtype)     # a wall position rounded in float32 stays in
-        np.clip(a["position"].data[n0:n0 + k], lo, hi, out=a["position"].data[n0:n0 + k])
-        a["velocity"].data[n0:n0 + k] = velocities
-        a["mass"].data[n0:n0 + k] = self._rest_mass
-        a["ids"].data[n0:n0 + k] = np.arange(self._fluid.next_id, self._fluid.next_id + k)
-        for key in ("density", "pressure"):
-            a[key].data[n0:n0 + k] = 0.0
-        a["acceleration"].data[n0:n0 + k] = 0.0
-        self._fluid.count += k
-        self._fluid.next_id += k
+        with self._in_world():
+            comps = esper.components_for_entity(self._entity)
+        k = particles.append(comps, points, velocities, self._rest_mass)
         self._update_sound_speed()
         return k
 
     def _reserve(self, needed):
         """Grow every per-particle array to hold ``needed`` rows (same objects, same dtypes)."""
-        cap = self._fluid.capacity
-        if needed <= cap:
-            return
-        new_cap = max(needed, 2 * cap, 256)
         with self._in_world():
-            comps = esper.components_for_entity(self._entity)
-        for comp in comps:
-            if isinstance(comp, ParticleArray):
-                grown = np.zeros((new_cap,) + comp.data.shape[1:], comp.data.dtype)
-                grown[:cap] = comp.data[:cap]
-                comp.data = grown
-        g = self._grid
-        g.order = np.zeros(new_cap, np.int64)
-        g.scratch_cell = np.zeros(new_cap, np.int64)
-        g.spares.clear()
-        for nbrs in (self._neighbours, self._boundary_neighbours):
-            nbrs.index = np.zeros((new_cap, nbrs.index.shape[1]), np.int32)
-            nbrs.count = np.zeros(new_cap, np.int32)
-        self._fluid.capacity = new_cap
+            particles.reserve(esper.components_for_entity(self._entity), needed)
+
+    def _viscosity_component(self, choice):
+        """The Viscosity (explicit, with its time-step limit) or ImplicitViscosity component
+        for this body's material."""
+        body = self._material
+        if self._viscosity_solver(choice, body, self.solver, self._sound_speed_given) == "implicit":
+            from systems.viscosity_implicit import ImplicitViscosity
+            self._control.viscous_dt = float("inf")
+            return ImplicitViscosity(body.viscosity)
+        self._control.viscous_dt = 0.125 * self.h ** 2 * body.rest_density / body.viscosity
+        return Viscosity(body.viscosity)
 
     def _viscosity_solver(self, choice, body, solver, sound_speed):
         """"explicit" or "implicit" for ``choice`` ("auto": explicit when its limit 0.125 h² ρ0/μ
@@ -431,9 +457,10 @@ class Simulation:
 
     def _fluid_height(self):
         n = self._fluid.count
-        if n == 0:
+        if n == 0 and self._planned_height == 0.0:
             return float(self._domain.hi[1] - self._domain.lo[1])
-        return float(self._arrays["position"].data[:n, 1].max() - self._domain.lo[1]) + 0.5 * self.spacing
+        top = float(self._arrays["position"].data[:n, 1].max() - self._domain.lo[1]) if n else 0.0
+        return max(top + 0.5 * self.spacing, self._planned_height)
 
     def _update_sound_speed(self):
         """c = 10·√(2 g H) for the current fluid height H (unless c was fixed); the step

@@ -1,39 +1,48 @@
 """The registration point: every system, by the snake_case name the schedule and
-``sim.timings`` use. Adding a system is one file in this folder plus one line here (and its
-name in ``engine.schedule.SUBSTEP`` where it runs).
+``sim.timings`` use, and every effect a scene can ask for.
 
+Adding a system or an effect is one file in this folder plus its module name in ``MODULES``.
 Each system is an ``esper.Processor`` with a ``name`` and the tuple of components it
 ``requires``; it runs only over entities that have them all, and the schedule skips it
-entirely when no entity does.
+entirely when no entity does. Where it runs: the core systems are named in
+``engine.schedule.SUBSTEP``; an effect's system says ``stage = SOURCES`` (adds or removes
+particles, start of the substep) or ``stage = FORCES`` (a non-pressure force) and is slotted
+there automatically. A system that is an effect also says ``effect = "<name>"`` and has an
+``attach(sim, **params)`` that puts its components on the body
+(``Simulation.add_effect(name, **params)``, a scene file's ``[effects.<name>]`` table).
 """
+import importlib
+
+import esper
+
 import engine.runtime  # noqa: F401  (sets the OpenMP environment before numba loads)
 
-from .collision import Collision
-from .density import Density
-from .dfsph import DFSPHDivergence, DFSPHPressure
-from .integrate import Integrate
-from .neighbour_grid import NeighbourGrid
-from .pbf import PBFConstraints
-from .pressure_force import PressureForce
-from .stir import Stir
-from .viscosity_force import ViscosityForce
-from .viscosity_implicit import ImplicitViscositySolve
-from .xsph import XSPHSmoothing
+MODULES = (
+    "neighbour_grid",
+    "density",
+    "pressure_force",
+    "dfsph",
+    "pbf",
+    "viscosity_force",
+    "viscosity_implicit",
+    "xsph",
+    "stir",
+    "emit",
+    "drain",
+    "gravity_turn",
+    "integrate",
+    "collision",
+)
 
-REGISTRY = {cls.name: cls for cls in (
-    NeighbourGrid,
-    Density,
-    PressureForce,
-    DFSPHDivergence,
-    DFSPHPressure,
-    PBFConstraints,
-    ViscosityForce,
-    ImplicitViscositySolve,
-    XSPHSmoothing,
-    Stir,
-    Integrate,
-    Collision,
-)}
 
-__all__ = ["REGISTRY", "NeighbourGrid", "Density", "PressureForce", "DFSPHDivergence",
-           "DFSPHPressure", "PBFConstraints", "ViscosityForce", "ImplicitViscositySolve", "XSPHSmoothing", "Stir", "Integrate", "Collision"]
+def _systems(module):
+    mod = importlib.import_module(f"{__name__}.{module}")
+    return [obj for obj in vars(mod).values()
+            if isinstance(obj, type) and issubclass(obj, esper.Processor)
+            and obj.__module__ == mod.__name__ and isinstance(getattr(obj, "name", None), str)]
+
+
+REGISTRY = {cls.name: cls for module in MODULES for cls in _systems(module)}
+EFFECTS = {cls.effect: cls for cls in REGISTRY.values() if getattr(cls, "effect", None)}
+
+__all__ = ["REGISTRY", "EFFECTS", "MODULES"]

@@ -15,6 +15,12 @@ MODES = {"push": 0, "attract": 1}
 
 class Stir(esper.Processor):
     name = "stir"
+    effect = "stir"
+
+    @staticmethod
+    def attach(sim, position, velocity=None, radius=0.25, strength=30.0, mode="push"):
+        """A stirrer held still in the water (Simulation.stir); the demo's mouse moves it."""
+        return sim.stir(position, velocity, radius, strength, mode)
     requires = (Stirrer,)
     fluid = (Fluid, Position, Velocity, Acceleration)
 

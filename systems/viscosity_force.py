@@ -16,6 +16,22 @@ from engine.kernels import FASTMATH, separation, viscosity_laplacian
 
 class ViscosityForce(esper.Processor):
     name = "viscosity_force"
+    effect = "viscosity"
+
+    @staticmethod
+    def attach(sim, solver="auto"):
+        """The material's viscosity, explicit or implicit (``solver``: "auto", "explicit",
+        "implicit"; see Simulation's ``viscosity_solver``)."""
+        from engine.simulation import VISCOSITY_SOLVERS
+        from engine import checks
+        checks.choice("viscosity solver", solver, VISCOSITY_SOLVERS)
+        if sim.material.viscosity <= 0:
+            raise ValueError(f"material {sim.material.name!r} has no viscosity to simulate")
+        from engine.components import Viscosity as Explicit
+        from systems.viscosity_implicit import ImplicitViscosity
+        for kind in (Explicit, ImplicitViscosity):
+            sim.detach(kind)
+        return sim.attach(sim._viscosity_component(solver))
     requires = (Fluid, Viscosity, Position, Velocity, Mass, Density, Acceleration, Kernel,
                 FluidNeighbours)
 

@@ -67,7 +67,9 @@ def test_timings_name_every_system_that_ran_and_only_those():
     sim = scenes.dam_break(spacing=0.1)
     sim.step(1 / 60)
     assert list(sim.timings) == SYSTEMS
-    assert substep_names("wcsph") == SYSTEMS[:3] + ["viscosity_implicit", "xsph", "stir"] + SYSTEMS[3:]
+    sources = ["emit", "drain", "gravity_turn"]       # effects' systems, slotted by their stage
+    assert substep_names("wcsph") == (sources + SYSTEMS[:3] + ["viscosity_implicit", "xsph", "stir"]
+                                      + SYSTEMS[3:])
     assert all(ms >= 0 for ms in sim.timings.values())
     dry = Simulation(domain=(1.0, 1.0), spacing=0.05,
                      material=materials.FluidMaterial("inviscid", 1000.0, viscosity=0.0))

@@ -1,0 +1,78 @@
+"""Adding and removing particle rows of a fluid body, for the API (``Simulation.add_block``)
+and for systems that change the particle count while running (emitters, drains).
+
+A body's per-particle data are its ``ParticleArray`` components; rows ``0..Fluid.count-1`` are
+live. Adding fills free rows, growing every array (and the grid's and neighbour lists'
+per-row scratch) by doubling when full; removing compacts the live rows. Both keep the same
+component objects and dtypes, so esper's query cache stays valid and no kernel recompiles.
+"""
+import numpy as np
+
+from .components import (CellGrid, Domain, Fluid, Mass, NeighbourList, ParticleArray,
+                         ParticleId, Position, Velocity)
+
+
+def _find(components, kind):
+    return [c for c in components if isinstance(c, kind)]
+
+
+def reserve(components, needed):
+    """Grow every per-particle array of the body (its component list) to ``needed`` rows."""
+    fluid = _find(components, Fluid)[0]
+    cap = fluid.capacity
+    if needed <= cap:
+        return
+    new_cap = max(needed, 2 * cap, 256)
+    for comp in _find(components, ParticleArray):
+        grown = np.zeros((new_cap,) + comp.data.shape[1:], comp.data.dtype)
+        grown[:cap] = comp.data[:cap]
+        comp.data = grown
+    for grid in _find(components, CellGrid):
+        grid.order = np.zeros(new_cap, np.int64)
+        grid.scratch_cell = np.zeros(new_cap, np.int64)
+        grid.spares.clear()
+    for nbrs in _find(components, NeighbourList):
+        nbrs.index = np.zeros((new_cap, nbrs.index.shape[1]), np.int32)
+        nbrs.count = np.zeros(new_cap, np.int32)
+    fluid.capacity = new_cap
+
+
+def append(components, positions, velocities, mass):
+    """Add rows at ``positions`` (k, dim) with ``velocities`` and per-particle ``mass`` (kg);
+    every other per-particle quantity starts at 0. Positions are clamped inside the domain as
+    the arrays' dtype holds it. Returns k."""
+    fluid = _find(components, Fluid)[0]
+    n0, k = fluid.count, len(positions)
+    reserve(components, n0 + k)
+    rows = slice(n0, n0 + k)
+    for comp in _find(components, ParticleArray):
+        comp.data[rows] = 0
+    pos = _find(components, Position)[0].data
+    pos[rows] = positions
+    domain = _find(components, Domain)
+    if domain:
+        lo, hi = domain[0].inner(pos.dtype)
+        np.clip(pos[rows], lo, hi, out=pos[rows])
+    _find(components, Velocity)[0].data[rows] = velocities
+    _find(components, Mass)[0].data[rows] = mass
+    _find(components, ParticleId)[0].data[rows] = np.arange(fluid.next_id, fluid.next_id + k)
+    fluid.count += k
+    fluid.next_id += k
+    return k
+
+
+def remove(components, keep):
+    """Drop the live rows where the boolean ``keep`` (length Fluid.count) is False, keeping
+    the order of the others. Returns how many were removed."""
+    fluid = _find(components, Fluid)[0]
+    n = fluid.count
+    kept = int(np.count_nonzero(keep))
+    if kept == n:
+        return 0
+    for comp in _find(components, ParticleArray):
+        comp.data[:kept] = comp.data[:n][keep]
+    fluid.count = kept
+    return n - kept
+
+
+__all__ = ["reserve", "append", "remove"]

@@ -1,0 +1,139 @@
+"""Scenes as data: a TOML file (read with the standard library's ``tomllib``) declares a scene.
+
+::
+
+    # fountain.toml
+    [simulation]                 # keyword arguments of engine.Simulation
+    dim = 2
+    domain = [3.0, 2.0]
+    spacing = 0.04
+    preset = "balanced"
+
+    [[block]]                    # Simulation.add_block, once per table
+    lo = [0.0, 0.0]
+    hi = [3.0, 0.3]
+    hydrostatic = true
+
+    [effects.emitter]            # Simulation.add_effect(name, **table), one table per effect
+    position = [0.2, 0.9]
+    direction = [1.0, 0.5]
+    speed = 3.0
+
+    [effects.drain]
+    lo = [2.7, 0.0]
+    hi = [3.0, 0.5]
+
+Only the effects listed run: a scene without ``[effects.viscosity]`` simulates no viscosity,
+whatever its material. Every unknown table or key and every bad value raises a ``SceneError``
+naming the file, the table and the key. The built-in scenes are such files in
+``engine/scene_files/``; ``engine.scenes.build(name_or_path, **overrides)`` loads them, and
+``overrides`` replace ``[simulation]`` keys (``particles=N`` picks the spacing that fills the
+blocks with about N particles).
+"""
+import inspect
+import math
+import pathlib
+import tomllib
+
+from .simulation import Simulation
+
+BUILT_IN = pathlib.Path(__file__).with_name("scene_files")
+TABLES = ("simulation", "block", "effects", "scene")
+
+
+class SceneError(ValueError):
+    """A scene file that cannot be built: says which file, table and key."""
+
+
+def _parameters(function):
+    return [p for p in inspect.signature(function).parameters if p != "self"]
+
+
+def built_in():
+    """{name: path} of the scene files shipped in engine/scene_files."""
+    return {p.stem: p for p in sorted(BUILT_IN.glob("*.toml"))}
+
+
+def read(path):
+    """The scene file's tables, checked for unknown tables and keys."""
+    path = pathlib.Path(path)
+    try:
+        with path.open("rb") as f:
+            data = tomllib.load(f)
+    except OSError as error:
+        raise SceneError(f"{path}: cannot read ({error.strerror})") from None
+    except tomllib.TOMLDecodeError as error:
+        raise SceneError(f"{path}: not valid TOML ({error})") from None
+    for table in data:
+        if table not in TABLES:
+            raise SceneError(f"{path}: unknown table [{table}]; known: {list(TABLES)}")
+    sim = data.get("simulation", {})
+    if not isinstance(sim, dict):
+        raise SceneError(f"{path}: [simulation] must be a table")
+    known = _parameters(Simulation.__init__)
+    for key in sim:
+        if key not in known:
+            raise SceneError(f"{path}: [simulation] unknown key {key!r}; known: {known}")
+    blocks = data.get("block", [])
+    if not isinstance(blocks, list) or not blocks:
+        raise SceneError(f"{path}: needs at least one [[block]] table")
+    block_keys = _parameters(Simulation.add_block)
+    for k, block in enumerate(blocks):
+        for key in block:
+            if key not in block_keys:
+                raise SceneError(f"{path}: [[block]] #{k + 1} unknown key {key!r}; known: {block_keys}")
+        for key in ("lo", "hi"):
+            if key not in block:
+                raise SceneError(f"{path}: [[block]] #{k + 1} needs {key!r}")
+    from systems import EFFECTS
+    effects = data.get("effects", {})
+    for name, params in effects.items():
+        if name not in EFFECTS:
+            raise SceneError(f"{path}: unknown effect [effects.{name}]; known: {sorted(EFFECTS)}")
+        if not isinstance(params, dict):
+            raise SceneError(f"{path}: [effects.{name}] must be a table")
+        keys = [p for p in inspect.signature(EFFECTS[name].attach).parameters if p != "sim"]
+        for key in params:
+            if key not in keys:
+                raise SceneError(f"{path}: [effects.{name}] unknown key {key!r}; known: {keys}")
+    return data
+
+
+def load(path, **overrides):
+    """Build the Simulation a scene file describes; ``overrides`` replace [simulation] keys."""
+    path = pathlib.Path(path)
+    data = read(path)
+    options = dict(data.get("simulation", {}))
+    particles = overrides.pop("particles", None)
+    options.update(overrides)
+    if particles is not None:
+        options["spacing"] = _spacing_for(particles, data["block"], options, path)
+    options.setdefault("viscosity", "viscosity" in data.get("effects", {}))
+    sim = _build(path, "[simulation]", lambda: Simulation(**options))
+    for k, block in enumerate(data["block"]):
+        _build(path, f"[[block]] #{k + 1}", lambda: sim.add_block(**block))
+    for name, params in data.get("effects", {}).items():
+        if name == "viscosity" and not params:
+            continue                  # attached by Simulation(viscosity=True)
+        _build(path, f"[effects.{name}]", lambda: sim.add_effect(name, **params))
+    sim.scene_name = data.get("scene", {}).get("name", path.stem)
+    return sim
+
+
+def _build(path, table, make):
+    try:
+        return make()
+    except (ValueError, TypeError) as error:
+        raise SceneError(f"{path}: {table}: {error}") from None
+
+
+def _spacing_for(particles, blocks, options, path):
+    if isinstance(particles, bool) or not isinstance(particles, int) or particles < 1:
+        raise SceneError(f"{path}: particles must be a positive int, got {particles!r}")
+    extents = [[h - l for l, h in zip(b["lo"], b["hi"])] for b in blocks]
+    volume = sum(math.prod(e) for e in extents)
+    dim = len(extents[0])
+    s = (volume / particles) ** (1.0 / dim)
+    while sum(math.prod(math.floor(x / s + 1e-9) for x in e) for e in extents) < particles:
+        s *= 0.998
+    return s

@@ -1,0 +1,49 @@
+"""Drain: a box that removes the particles that enter it (the ``drain`` effect).
+
+Each substep, before the neighbour grid, the live rows inside [lo, hi] are dropped and the
+rest compacted in order (engine.particles.remove); ``removed`` counts them. The arrays keep
+their capacity, so an emitter refills the rows without reallocating.
+"""
+from dataclasses import dataclass
+
+import esper
+import numpy as np
+
+from engine import checks, particles
+from engine.components import Fluid, Position
+from engine.schedule import SOURCES
+
+
+@dataclass(eq=False)
+class Drain:
+    lo: np.ndarray
+    hi: np.ndarray
+    removed: int = 0
+
+
+class DrainParticles(esper.Processor):
+    name = "drain"
+    effect = "drain"
+    stage = SOURCES
+    requires = (Fluid, Drain, Position)
+
+    @staticmethod
+    def attach(sim, lo, hi):
+        """Put a drain box on the body (Simulation.add_effect("drain", lo=..., hi=...))."""
+        lo = checks.vector("lo", lo, sim.dim)
+        hi = checks.vector("hi", hi, sim.dim)
+        if np.any(hi <= lo):
+            raise ValueError(f"drain hi {hi.tolist()} must exceed lo {lo.tolist()} on every axis")
+        drain = Drain(lo, hi)
+        sim.attach(drain)
+        return drain
+
+    def process(self, dt):
+        for ent, (fluid, drain, pos) in esper.get_components(*self.requires):
+            n = fluid.count
+            if n == 0:
+                continue
+            x = pos.data[:n]
+            inside = np.all((x >= drain.lo) & (x <= drain.hi), axis=1)
+            if inside.any():
+                drain.removed += particles.remove(esper.components_for_entity(ent), ~inside)

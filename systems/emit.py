@@ -1,0 +1,92 @@
+"""Emit: a nozzle that adds particles (the ``emitter`` effect).
+
+An ``Emitter`` on a fluid body lays rows of particles across its mouth — ``width`` wide (2D:
+a segment, 3D: a square), perpendicular to ``direction`` — one row each time the previous one
+has moved a particle spacing, all at ``speed`` along ``direction``; so it delivers
+speed·width/spacing^dim particles per second (``rate``). ``on`` switches it. Rows go into the
+body's free capacity (engine.particles), grown by doubling when full: no esper cache is
+invalidated and no kernel recompiles. Runs at the start of a substep, before the neighbour grid.
+"""
+from dataclasses import dataclass
+
+import esper
+import numpy as np
+
+from engine import checks, particles
+from engine.components import Fluid, Kernel, Mass
+from engine.schedule import SOURCES
+
+
+@dataclass(eq=False)
+class Emitter:
+    position: np.ndarray         # centre of the nozzle's mouth (m)
+    direction: np.ndarray        # unit vector
+    speed: float                 # m/s
+    width: float                 # m
+    mass: float                  # kg per particle (the body's rest mass)
+    on: bool = True
+    travelled: float = 0.0       # how far the last row has moved (m)
+    emitted: int = 0
+
+    def rate(self, spacing, dim):
+        """Particles per second."""
+        return self.speed * self.width ** (dim - 1) / spacing ** dim if self.on else 0.0
+
+    def mouth(self, spacing):
+        """(k, dim) offsets of one row's particles from ``position``."""
+        dim = len(self.direction)
+        k = max(1, int(round(self.width / spacing)))
+        across = (np.arange(k) - 0.5 * (k - 1)) * spacing
+        if dim == 2:
+            normal = np.array([-self.direction[1], self.direction[0]])
+            return across[:, None] * normal
+        helper = np.array([1.0, 0.0, 0.0]) if abs(self.direction[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        u = np.cross(self.direction, helper)
+        u /= np.linalg.norm(u)
+        w = np.cross(self.direction, u)
+        a, b = np.meshgrid(across, across, indexing="ij")
+        return a.ravel()[:, None] * u + b.ravel()[:, None] * w
+
+
+class Emit(esper.Processor):
+    name = "emit"
+    effect = "emitter"
+    stage = SOURCES
+    requires = (Fluid, Emitter, Kernel)
+
+    @staticmethod
+    def attach(sim, position, direction=(1.0, 0.0), speed=2.0, width=None, on=True):
+        """Put a nozzle on the body (Simulation.add_effect("emitter", ...))."""
+        pos = checks.vector("position", position, sim.dim)
+        lo, hi = sim.domain
+        if np.any(pos < lo) or np.any(pos > hi):
+            raise ValueError(f"emitter position {pos.tolist()} is outside the domain")
+        d = checks.vector("direction", direction, sim.dim)
+        if not np.linalg.norm(d) > 0:
+            raise ValueError("emitter direction must not be zero")
+        width = 4 * sim.spacing if width is None else checks.number("width", width, positive=True)
+        emitter = Emitter(pos, d / np.linalg.norm(d), checks.number("speed", speed, positive=True),
+                          width, float(sim.masses[0]) if sim.count else sim.particle_mass,
+                          bool(on))
+        sim.plan_height(float(pos[1] - lo[1]) + width)
+        sim.attach(emitter)
+        return emitter
+
+    def process(self, dt):
+        for ent, (fluid, emitter, kernel) in esper.get_components(*self.requires):
+            if not emitter.on or dt <= 0.0:
+                continue
+            emitter.travelled += emitter.speed * dt
+            s = kernel.spacing
+            rows = int(emitter.travelled // s)
+            if rows == 0:
+                continue
+            emitter.travelled -= rows * s
+            mouth = emitter.mouth(s)
+            # the newest row sits `travelled` past the mouth, older ones a spacing further out
+            ahead = emitter.travelled + s * np.arange(rows)[::-1]
+            points = (emitter.position + ahead[:, None, None] * emitter.direction + mouth[None])
+            points = points.reshape(-1, len(emitter.direction))
+            velocity = np.broadcast_to(emitter.speed * emitter.direction, points.shape)
+            particles.append(esper.components_for_entity(ent), points, velocity, emitter.mass)
+            emitter.emitted += len(points)
