@@ -10,7 +10,8 @@ import sys
 
 def parse_args(argv=None):
     p = argparse.ArgumentParser(prog="python -m demo", description="Flot: stir the water.")
-    p.add_argument("--scene", default="dam_break", help="a built-in scene name (engine.scenes)")
+    p.add_argument("--scene", default="dam_break",
+                   help="a built-in scene name (engine.scenes.names()) or a .toml scene file")
     p.add_argument("--headless", action="store_true",
                    help="no window (SDL_VIDEODRIVER=dummy); use with --frames")
     p.add_argument("--frames", type=int, default=None, help="stop after this many frames")
@@ -45,6 +46,7 @@ def main(argv=None):
     os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
     from demo.app import DemoApp, Recorder, StirPath, demo_scene
     from demo.progress import Progress
+    from engine.scene_file import SceneError
     try:
         scene = demo_scene(args.scene)
         stir = StirPath.parse(args.stir, args.stir_speed) if args.stir else None
@@ -55,7 +57,10 @@ def main(argv=None):
         overrides["particles"] = args.particles
     if args.spacing:
         overrides["spacing"] = args.spacing
-    app = DemoApp(scene, size=args.size, overrides=overrides, stir_path=stir)
+    try:
+        app = DemoApp(scene, size=args.size, overrides=overrides, stir_path=stir)
+    except SceneError as error:
+        sys.exit(f"python -m demo: {error}")
     record = Recorder(args.record) if args.record else None
     progress = Progress(args.frames, args.scene) if args.frames else None
     frames = app.run(args.frames, screenshot=args.screenshot, record=record, progress=progress)

@@ -34,15 +34,22 @@ DEMO_SCENES = [
                                           tank_height=1.5, spacing=0.025, max_substeps=150)),
     ("3D dam break (side view)", "dam_break", dict(dim=3, spacing=0.08, tank_depth=0.32,
                                                    max_substeps=150)),
+    ("fountain: emitter into a drain", "fountain", {}),       # engine/scene_files/*.toml
+    ("honey, 1e4 Pa·s (implicit viscosity)", "honey", {}),
+    ("tilted tank (turning gravity)", "tilt", {}),
 ]
 
 
 def demo_scene(name):
-    """Index into DEMO_SCENES of the first entry built from scene ``name``."""
+    """Index into DEMO_SCENES of the first entry built from scene ``name``; a scene file's
+    path or a scene not in the list is appended as an entry of its own."""
     for k, (_, scene, _) in enumerate(DEMO_SCENES):
         if scene == name:
             return k
-    raise ValueError(f"unknown scene {name!r}; known: {sorted({s for _, s, _ in DEMO_SCENES})}")
+    if name not in scenes.names() and not str(name).endswith(".toml"):
+        raise ValueError(f"unknown scene {name!r}; known: {scenes.names()} or a .toml file")
+    DEMO_SCENES.append((str(name), name, {}))
+    return len(DEMO_SCENES) - 1
 
 
 class StirPath:

@@ -40,6 +40,8 @@ def parse_args(argv=None):
                    help="time the metaball renderer on the scene's state after --frames frames")
     p.add_argument("--size", default="1280x720", help="render size WxH (with --render)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.add_argument("--effects", action="store_true",
+                   help="time a base scene and each effect added to it (demo/bench_effects.py)")
     return p.parse_args(argv)
 
 
@@ -193,6 +195,15 @@ def main(argv=None):
     if args.wait_policy and os.environ.get("FLOT_OMP_WAIT_POLICY", "default") != args.wait_policy:
         env = dict(os.environ, FLOT_OMP_WAIT_POLICY=args.wait_policy)
         sys.exit(subprocess.call([sys.executable, "-m", "demo.bench", *argv], env=env))
+    if args.effects:
+        from demo.bench_effects import effects_table, print_table
+        particles = args.particles if "--particles" in argv else 5000
+        rows = effects_table(particles, args.frames)
+        if args.json:
+            print(json.dumps(rows))
+        else:
+            print_table(rows, particles, args.frames)
+        return
     if args.render:
         result = run_render(args)
         if not args.json:

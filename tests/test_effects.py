@@ -1,0 +1,132 @@
+"""Effects and scene files: a scene simulates only the effects it asks for; each effect does
+what it says; scene files are checked key by key."""
+import numpy as np
+import pytest
+
+import systems.density
+import systems.viscosity_force
+from engine import Simulation, scenes
+from engine.scene_file import SceneError, built_in, load
+from systems import EFFECTS, REGISTRY
+
+
+def write(tmp_path, text, name="scene.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+BASE = """
+[simulation]
+dim = 2
+domain = [1.0, 1.0]
+spacing = 0.05
+solver = "dfsph"
+
+[[block]]
+lo = [0.0, 0.0]
+hi = [0.5, 0.5]
+"""
+
+
+def counting(monkeypatch, module, name):
+    """Replace ``module.name`` (a kernel a system calls) by a wrapper that counts calls."""
+    calls = []
+    original = getattr(module, name)
+
+    def wrapper(*args):
+        calls.append(1)
+        return original(*args)
+    monkeypatch.setattr(module, name, wrapper)
+    return calls
+
+
+def test_an_effect_the_scene_does_not_ask_for_does_no_work(tmp_path, monkeypatch):
+    calls = counting(monkeypatch, systems.viscosity_force, "explicit_viscosity")
+    dry = load(write(tmp_path, BASE))                       # water, but no [effects.viscosity]
+    for _ in range(5):
+        dry.step(1 / 60)
+    assert calls == []
+    assert not {"viscosity_force", "viscosity_implicit", "emit", "drain", "gravity_turn",
+                "stir"} & set(dry.timings)
+    wet = load(write(tmp_path, BASE + "\n[effects.viscosity]\n", "wet.toml"))
+    wet.step(1 / 60)
+    assert calls and "viscosity_force" in wet.timings and wet.effects == ["viscosity"]
+
+
+def test_every_effect_names_its_system_and_attaches_from_a_scene_file(tmp_path):
+    assert set(EFFECTS) >= {"viscosity", "emitter", "drain", "gravity", "stir"}
+    for name, cls in EFFECTS.items():
+        assert REGISTRY[cls.name] is cls and callable(cls.attach)
+
+
+def test_the_emitter_delivers_its_rate_and_the_drain_removes_what_enters(tmp_path):
+    sim = Simulation(dim=2, domain=(2.0, 1.0), spacing=0.05, solver="dfsph")
+    sim.add_block((0.0, 0.0), (0.5, 0.2))
+    n0 = sim.count
+    nozzle = sim.add_effect("emitter", position=(0.3, 0.6), direction=(1.0, 0.0), speed=2.0,
+                            width=0.2)
+    drain = sim.add_effect("drain", lo=(1.6, 0.0), hi=(2.0, 1.0))
+    sim.step(1 / 60)
+    compiled = len(systems.density.compute_density.signatures)
+    seconds = 1.0 + 1 / 60
+    for _ in range(60):
+        sim.step(1 / 60)
+    rate = nozzle.rate(sim.spacing, 2)                      # 2 m/s × 0.2 m / 0.05² m² = 160 /s
+    assert rate == pytest.approx(160.0)
+    assert nozzle.emitted == pytest.approx(rate * seconds, abs=4 * 4)    # within a row or so
+    assert sim.count == n0 + nozzle.emitted - drain.removed
+    assert len(np.unique(sim.ids)) == sim.count
+    for _ in range(120):
+        sim.step(1 / 60)
+    assert drain.removed > 0                                # the jet reached the drain
+    x = sim.positions
+    inside = np.all((x >= drain.lo) & (x <= drain.hi), axis=1)
+    assert inside.sum() < 2 * 4           # at most what one substep's motion carried in
+    assert np.all(np.isfinite(x))
+    assert len(systems.density.compute_density.signatures) == compiled    # no recompile
+
+
+def test_turning_gravity_turns_at_its_rate():
+    sim = Simulation(dim=2, domain=(1.0, 1.0), spacing=0.05, solver="pbf")
+    sim.add_block((0.0, 0.0), (1.0, 0.3))
+    sim.add_effect("gravity", vector=(0.0, -9.81), turn=0.5)
+    for _ in range(60):
+        sim.step(1 / 60)
+    g = sim.gravity
+    assert np.linalg.norm(g) == pytest.approx(9.81)
+    angle = np.arctan2(g[1], g[0]) - np.arctan2(-1.0, 0.0)
+    assert angle == pytest.approx(0.5 * sim.time, rel=1e-6)
+
+
+@pytest.mark.parametrize("name", sorted(built_in()))
+def test_built_in_scene_files_run(name):
+    sim = scenes.build(name)
+    for _ in range(10):
+        sim.step(1 / 60)
+    assert np.all(np.isfinite(sim.positions)) and sim.count > 0
+
+
+BAD = [
+    ("[wat]\n" + BASE, "unknown table [wat]"),
+    (BASE.replace("spacing = 0.05", "spacing = 0.05\nspeling = 1"), "[simulation] unknown key 'speling'"),
+    (BASE.replace("spacing = 0.05", "spacing = -0.05"), "[simulation]: spacing must be > 0"),
+    (BASE.replace('solver = "dfsph"', 'solver = "magic"'), "[simulation]: unknown solver 'magic'"),
+    (BASE.replace("hi = [0.5, 0.5]", "hi = [0.5, 0.5]\nsize = 3"), "[[block]] #1 unknown key 'size'"),
+    (BASE.replace("lo = [0.0, 0.0]\n", ""), "[[block]] #1 needs 'lo'"),
+    (BASE.replace("hi = [0.5, 0.5]", "hi = [5.5, 5.5]\nlo = [3.0, 3.0]").replace("lo = [0.0, 0.0]\n", ""),
+     "[[block]] #1: block"),
+    (BASE + "\n[effects.fairy_dust]\n", "unknown effect [effects.fairy_dust]"),
+    (BASE + "\n[effects.drain]\nlo = [0.0, 0.0]\nhi = [0.1, 0.1]\nsize = 2\n", "[effects.drain] unknown key 'size'"),
+    (BASE + "\n[effects.drain]\nlo = [0.5, 0.5]\nhi = [0.1, 0.1]\n", "[effects.drain]: drain hi"),
+    (BASE + "\n[effects.emitter]\nposition = [5.0, 5.0]\n", "[effects.emitter]: emitter position"),
+    ("[simulation\n", "not valid TOML"),
+]
+
+
+@pytest.mark.parametrize("text,message", BAD)
+def test_bad_scene_files_name_the_file_table_and_key(tmp_path, text, message):
+    path = write(tmp_path, text)
+    with pytest.raises(SceneError) as error:
+        load(path)
+    assert str(path) in str(error.value) and message in str(error.value)
