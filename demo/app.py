@@ -37,6 +37,7 @@ DEMO_SCENES = [
     ("fountain: emitter into a drain", "fountain", {}),       # engine/scene_files/*.toml
     ("honey, 1e4 Pa·s (implicit viscosity)", "honey", {}),
     ("tilted tank (turning gravity)", "tilt", {}),
+    ("obstacles the water flows around", "obstacles", {}),
 ]
 
 
@@ -193,12 +194,28 @@ class DemoApp:
         pygame.draw.rect(screen, WALLS, tank.inflate(4, 4), 2)
         self.renderer.draw(screen, self.sim.positions, self.sim.velocities, self.camera,
                            self.sim.spacing, container=tank)
+        self.draw_obstacles()
         stirrer = self.sim.stirrer
         if stirrer is not None:
             centre = self.camera.to_screen([stirrer.position])[0]
             pygame.draw.circle(screen, (255, 255, 255), centre, stirrer.radius * self.camera.scale, 1)
         if self.show_hud:
             self.draw_hud()
+
+    def draw_obstacles(self):
+        """Obstacles (systems/obstacle.py) as solid shapes, seen from the side in 3D."""
+        from systems.obstacle import BOX, CIRCLE, Obstacles
+        obstacles = self.sim.components_of(Obstacles)
+        if obstacles is None:
+            return
+        cam = self.camera
+        for kind, p, a, b in zip(obstacles.kinds, obstacles.params, obstacles.first, obstacles.last):
+            if kind == CIRCLE:
+                pygame.draw.circle(self.screen, WALLS, cam.to_screen([p[:2]])[0], p[3] * cam.scale)
+            elif kind == BOX:
+                pygame.draw.rect(self.screen, WALLS, cam.rect(p[:2], p[3:5]))
+            else:
+                pygame.draw.polygon(self.screen, WALLS, cam.to_screen(obstacles.vertices[a:b]))
 
     def draw_hud(self):
         """Two lines in the strip above the tank (the camera keeps the water below it)."""

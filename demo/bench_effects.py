@@ -22,6 +22,8 @@ def cases(width, height, s):
         ("emitter (nozzle, 3 m/s)", "emitter", dict(position=(0.1 * width, 0.6 * height),
                                                     direction=(1.0, 0.3), speed=3.0, width=4 * s)),
         ("drain (a box in a corner)", "drain", dict(lo=(0.9 * width, 0.0), hi=(width, 0.1 * height))),
+        ("obstacle (a rock on the floor)", "obstacle", dict(shape="circle", centre=(0.5 * width, 0.0),
+                                                            radius=0.25 * height)),
     ]
 
 

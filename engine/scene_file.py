@@ -23,6 +23,7 @@
     lo = [2.7, 0.0]
     hi = [3.0, 0.5]
 
+An effect used more than once (obstacles) is an array of tables, ``[[effects.obstacle]]``.
 Only the effects listed run: a scene without ``[effects.viscosity]`` simulates no viscosity,
 whatever its material. Every unknown table or key and every bad value raises a ``SceneError``
 naming the file, the table and the key. The built-in scenes are such files in
@@ -87,15 +88,18 @@ def read(path):
                 raise SceneError(f"{path}: [[block]] #{k + 1} needs {key!r}")
     from systems import EFFECTS
     effects = data.get("effects", {})
-    for name, params in effects.items():
+    for name, tables in effects.items():
         if name not in EFFECTS:
             raise SceneError(f"{path}: unknown effect [effects.{name}]; known: {sorted(EFFECTS)}")
-        if not isinstance(params, dict):
-            raise SceneError(f"{path}: [effects.{name}] must be a table")
+        if isinstance(tables, dict):
+            tables = [tables]
+        if not all(isinstance(t, dict) for t in tables):
+            raise SceneError(f"{path}: [effects.{name}] must be a table (or [[effects.{name}]] tables)")
         keys = [p for p in inspect.signature(EFFECTS[name].attach).parameters if p != "sim"]
-        for key in params:
-            if key not in keys:
-                raise SceneError(f"{path}: [effects.{name}] unknown key {key!r}; known: {keys}")
+        for params in tables:
+            for key in params:
+                if key not in keys:
+                    raise SceneError(f"{path}: [effects.{name}] unknown key {key!r}; known: {keys}")
     return data
 
 
@@ -112,10 +116,11 @@ def load(path, **overrides):
     sim = _build(path, "[simulation]", lambda: Simulation(**options))
     for k, block in enumerate(data["block"]):
         _build(path, f"[[block]] #{k + 1}", lambda: sim.add_block(**block))
-    for name, params in data.get("effects", {}).items():
-        if name == "viscosity" and not params:
-            continue                  # attached by Simulation(viscosity=True)
-        _build(path, f"[effects.{name}]", lambda: sim.add_effect(name, **params))
+    for name, tables in data.get("effects", {}).items():
+        for params in [tables] if isinstance(tables, dict) else tables:
+            if name == "viscosity" and not params:
+                continue                  # attached by Simulation(viscosity=True)
+            _build(path, f"[effects.{name}]", lambda: sim.add_effect(name, **params))
     sim.scene_name = data.get("scene", {}).get("name", path.stem)
     return sim
 

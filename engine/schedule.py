@@ -34,7 +34,8 @@ DIVERGENCE = "<divergence>"
 PRESSURE = "<pressure>"
 SOURCES = "<sources>"
 FORCES = "<forces>"
-SLOTS = (SOURCES, DIVERGENCE, FORCES, PRESSURE)
+CONSTRAINTS = "<constraints>"
+SLOTS = (SOURCES, DIVERGENCE, FORCES, PRESSURE, CONSTRAINTS)
 
 SUBSTEP = (
     SOURCES,             # effects that add or remove particles (emitters, drains, ...)
@@ -48,6 +49,8 @@ SUBSTEP = (
     FORCES,              # effects' non-pressure forces (surface tension, ...)
     PRESSURE,            # the solver's pressure systems: they see the other forces
     "integrate",         # symplectic Euler + gravity
+    CONSTRAINTS,         # effects that keep particles out of places (obstacles): right after
+                         # the drift, while x − dt·v is still where each particle came from
     "collision",         # walls: nobody leaves the box
 )
 
@@ -132,11 +135,11 @@ class FluidProcessor(esper.Processor):
 
 def substep_names(solver: str) -> list[str]:
     """The systems of one substep for ``solver``, in order. The SOURCES and FORCES slots take
-    every registered system whose class says ``stage = SOURCES`` (or FORCES), in registration
+    every registered system whose class says ``stage = SOURCES`` (FORCES, CONSTRAINTS), in registration
     order: an effect is one file and one line in systems/__init__.py, nothing here."""
     from systems import REGISTRY
     slots = dict(SOLVERS[solver])
-    for stage in (SOURCES, FORCES):
+    for stage in (SOURCES, FORCES, CONSTRAINTS):
         slots[stage] = tuple(n for n, cls in REGISTRY.items() if getattr(cls, "stage", None) == stage)
     names = []
     for name in SUBSTEP:

@@ -291,6 +291,11 @@ class Simulation:
             esper.add_component(self._entity, component)
         return component
 
+    def components_of(self, kind):
+        """The fluid entity's component of type ``kind``, or None."""
+        with self._in_world():
+            return esper.try_component(self._entity, kind)
+
     def set_gravity(self, vector):
         """Change the body's gravity (m/s²) in place."""
         self._gravity.vector[:] = checks.vector("gravity", vector, self.dim)
@@ -443,6 +448,26 @@ class Simulation:
             signal = math.sqrt(body.stiffness) if solver == "wcsph" else signal / 10.0
         usual = min(c.max_dt, c.cfl * self.h / signal)
         return "explicit" if 0.125 * self.h ** 2 * body.rest_density / body.viscosity >= usual else "implicit"
+
+    def add_boundary(self, positions):
+        """Add static boundary particles (an obstacle's, sampled on the fluid's rest lattice so
+        their Akinci volume is the lattice's, as for the walls) and re-sort them by cell."""
+        b = self._boundary
+        pos = np.concatenate([b.position, np.asarray(positions, self.dtype)])
+        vol = np.concatenate([b.volume, np.full(len(positions), b.volume[0], self.dtype)])
+        g = self._grid
+        order = np.zeros(len(pos), np.int64)
+        sort_by_cell(pos, len(pos), g.origin, g.inv_cell, g.dims, b.start,
+                     np.zeros_like(g.fill), np.zeros(len(pos), np.int64), order)
+        b.position, b.volume = np.ascontiguousarray(pos[order]), vol[order].copy()
+
+    def remove_particles(self, where):
+        """Remove the particles for which ``where(positions)`` (a boolean per row) is True;
+        returns how many."""
+        with self._in_world():
+            comps = esper.components_for_entity(self._entity)
+        n = self._fluid.count
+        return particles.remove(comps, ~np.asarray(where(self._arrays["position"].data[:n]), bool))
 
     def _make_boundary(self):
         pos, vol = wall_particles(self._domain.lo, self._domain.hi, self.spacing, self.h,

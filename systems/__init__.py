@@ -30,6 +30,7 @@ MODULES = (
     "emit",
     "drain",
     "gravity_turn",
+    "obstacle",
     "integrate",
     "collision",
 )

@@ -130,3 +130,49 @@ def test_bad_scene_files_name_the_file_table_and_key(tmp_path, text, message):
     with pytest.raises(SceneError) as error:
         load(path)
     assert str(path) in str(error.value) and message in str(error.value)
+
+
+@pytest.mark.parametrize("solver", ["wcsph", "dfsph", "pbf"])
+def test_no_leak_through_an_obstacle_wall_from_a_fast_jet(solver):
+    """A wall one kernel radius thick spans the tank floor to ceiling; a 15 m/s jet and a dam
+    break hit it; no particle ever gets inside it or past it."""
+    sim = Simulation(dim=2, domain=(2.0, 1.0), spacing=0.05, solver=solver)
+    sim.add_block((0.0, 0.0), (0.5, 0.8))
+    wall = dict(lo=(1.2, 0.0), hi=(1.2 + sim.h, 1.0))
+    obstacles = sim.add_effect("obstacle", shape="box", **wall)
+    sim.add_effect("emitter", position=(0.3, 0.9), direction=(1.0, -0.2), speed=15.0, width=0.1)
+    from systems.obstacle import signed_distances
+    for _ in range(90):
+        sim.step(1 / 60)
+        x = sim.positions
+        assert np.all(np.isfinite(x))
+        assert x[:, 0].max() < wall["lo"][0] + 1e-9                  # nobody past the wall
+        d = np.empty(len(x))
+        signed_distances(x, len(x), obstacles.kinds, obstacles.params, obstacles.first,
+                         obstacles.last, obstacles.vertices, d)
+        assert d.min() > -1e-9                                        # nobody inside
+
+
+def test_obstacles_remove_the_fluid_they_cover_and_the_water_flows_around():
+    sim = scenes.build("obstacles")
+    from systems.obstacle import Obstacles, signed_distances
+    obstacles = sim.components_of(Obstacles)
+    assert len(obstacles.kinds) == 3
+    d = np.empty(sim.count)
+    x = sim.positions
+    signed_distances(x, len(x), obstacles.kinds, obstacles.params, obstacles.first,
+                     obstacles.last, obstacles.vertices, d)
+    assert d.min() >= 0.0
+    for _ in range(90):
+        sim.step(1 / 60)
+    assert sim.positions[:, 0].max() > 1.8          # past the rock (centre 1.5, radius 0.2)
+
+
+def test_bad_obstacles_are_refused():
+    sim = Simulation(dim=2, domain=(1.0, 1.0), spacing=0.05)
+    for params, message in [(dict(shape="blob"), "shape"),
+                            (dict(shape="circle", centre=(0.5, 0.5), radius=-1.0), "radius"),
+                            (dict(shape="box", lo=(0.5, 0.5), hi=(0.4, 0.9)), "hi"),
+                            (dict(shape="polygon", points=[(0, 0), (1, 1)]), "3 points")]:
+        with pytest.raises((ValueError, TypeError), match=message):
+            sim.add_effect("obstacle", **params)

@@ -69,7 +69,7 @@ def test_timings_name_every_system_that_ran_and_only_those():
     assert list(sim.timings) == SYSTEMS
     sources = ["emit", "drain", "gravity_turn"]       # effects' systems, slotted by their stage
     assert substep_names("wcsph") == (sources + SYSTEMS[:3] + ["viscosity_implicit", "xsph", "stir"]
-                                      + SYSTEMS[3:])
+                                      + SYSTEMS[3:5] + ["obstacle"] + SYSTEMS[5:])
     assert all(ms >= 0 for ms in sim.timings.values())
     dry = Simulation(domain=(1.0, 1.0), spacing=0.05,
                      material=materials.FluidMaterial("inviscid", 1000.0, viscosity=0.0))

@@ -1,0 +1,232 @@
+"""Obstacles: static circles (spheres in 3D), boxes and polygons (2D) the water flows around —
+the ``obstacle`` effect.
+
+Each obstacle is two things. Its boundary particles: the sites of the fluid's rest lattice
+inside it, to the kernel's depth h, joined to the walls' (engine.simulation.add_boundary), so
+density, pressure and every solver treat it exactly as they treat the walls (Akinci et al.
+2012). And a constraint, ``ObstacleCollision``, run after the walls' collision every substep:
+a particle found inside (signed distance < 0) is put back on the surface and loses its inward
+normal velocity. A particle moves at most λh per substep (the CFL), so an obstacle at least h
+thick cannot be tunnelled through: no leaks at any speed the CFL allows (tested with a jet).
+Fluid inside an obstacle when it is added is removed. Kinematic (moving) obstacles are not
+supported yet.
+"""
+from dataclasses import dataclass, field
+
+import esper
+import numba
+import numpy as np
+
+from engine import checks
+from engine.components import Fluid, Position, Velocity
+from engine.schedule import CONSTRAINTS
+
+CIRCLE, BOX, POLYGON = 0, 1, 2
+
+
+@dataclass(eq=False)
+class Obstacles:
+    """The body's obstacles as arrays for the kernel: per shape its kind, six parameters
+    (circle: centre, radius; box: lo, hi) and a slice of ``vertices`` (polygons)."""
+    kinds: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    params: np.ndarray = field(default_factory=lambda: np.zeros((0, 7)))
+    first: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    last: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    vertices: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+
+    def add(self, kind, params=(), vertices=()):
+        p = np.zeros(7)
+        p[:len(params)] = params
+        verts = np.asarray(vertices, np.float64).reshape(-1, 2)
+        self.first = np.append(self.first, len(self.vertices))
+        self.vertices = np.ascontiguousarray(np.concatenate([self.vertices, verts]))
+        self.last = np.append(self.last, len(self.vertices))
+        self.kinds = np.append(self.kinds, kind)
+        self.params = np.ascontiguousarray(np.vstack([self.params, p]))
+
+
+class ObstacleCollision(esper.Processor):
+    name = "obstacle"
+    effect = "obstacle"
+    stage = CONSTRAINTS
+    requires = (Fluid, Obstacles, Position, Velocity)
+
+    @staticmethod
+    def attach(sim, shape, centre=None, radius=None, lo=None, hi=None, points=None):
+        """``shape`` "circle" (centre, radius; a sphere in 3D), "box" (lo, hi) or "polygon"
+        (points: the 2D outline, in order)."""
+        checks.choice("shape", shape, ("circle", "box", "polygon"))
+        dim = sim.dim
+        if shape == "circle":
+            c = checks.vector("centre", centre, dim)
+            r = checks.number("radius", radius, positive=True)
+            kind, params, verts = CIRCLE, [*c, *([0.0] * (3 - dim)), r], ()
+        elif shape == "box":
+            lo, hi = checks.vector("lo", lo, dim), checks.vector("hi", hi, dim)
+            if np.any(hi <= lo):
+                raise ValueError(f"obstacle box hi {hi.tolist()} must exceed lo {lo.tolist()}")
+            # a box standing on a wall reaches a kernel radius into it: otherwise a particle
+            # the wall's collision puts back on the floor could sit on the box's bottom face,
+            # "outside" it, and slide underneath (measured: a leak under a floor-to-ceiling wall)
+            d_lo, d_hi = sim.domain
+            lo = np.where(lo <= d_lo + 1e-9, d_lo - sim.h, lo)
+            hi = np.where(hi >= d_hi - 1e-9, d_hi + sim.h, hi)
+            pad = [0.0] * (3 - dim)
+            kind, params, verts = BOX, [*lo, *pad, *hi, *pad], ()
+        else:
+            if dim != 2:
+                raise ValueError("polygon obstacles are 2D only")
+            verts = checks.rows("points", points, 2)
+            if len(verts) < 3:
+                raise ValueError("a polygon obstacle needs at least 3 points")
+            kind, params = POLYGON, []
+        obstacles = sim.components_of(Obstacles) or sim.attach(Obstacles())
+        obstacles.add(kind, params, verts)
+        one = Obstacles()
+        one.add(kind, params, verts)
+        s, h = sim.spacing, sim.h
+        lo_d, hi_d = sim.domain
+        axes = [lo_d[d] + (np.arange(int((hi_d[d] - lo_d[d]) / s + 1e-9)) + 0.5) * s for d in range(dim)]
+        sites = np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")], axis=1)
+        depth = np.empty(len(sites))
+        signed_distances(sites, len(sites), one.kinds, one.params, one.first, one.last, one.vertices, depth)
+        sim.add_boundary(sites[(depth <= 0.0) & (depth >= -h)])
+        sim.remove_particles(lambda x: _inside(x, one))
+        return obstacles
+
+    def process(self, dt):
+        for _, (fluid, obs, pos, vel) in esper.get_components(*self.requires):
+            push_out(pos.data, vel.data, fluid.count, dt, obs.kinds, obs.params, obs.first,
+                     obs.last, obs.vertices)
+
+
+def _inside(x, obstacles):
+    d = np.empty(len(x))
+    signed_distances(np.ascontiguousarray(x, np.float64), len(x), obstacles.kinds,
+                     obstacles.params, obstacles.first, obstacles.last, obstacles.vertices, d)
+    return d < 0.0
+
+
+@numba.njit(cache=True)
+def shape_distance(x, y, z, dim, kind, p, first, last, vertices):
+    """Signed distance (< 0 inside) and outward unit normal (nx, ny, nz) to one shape."""
+    if kind == CIRCLE:
+        dx, dy = x - p[0], y - p[1]
+        dz = z - p[2] if dim == 3 else 0.0
+        r = np.sqrt(dx * dx + dy * dy + dz * dz)
+        if r == 0.0:
+            return -p[3], 0.0, 1.0, 0.0
+        return r - p[3], dx / r, dy / r, dz / r
+    if kind == BOX:
+        q = np.empty(3)
+        c = (x, y, z)
+        for d in range(3):
+            centre = 0.5 * (p[d] + p[3 + d])
+            half = 0.5 * (p[3 + d] - p[d])
+            q[d] = abs(c[d] - centre) - half if d < dim else -1e300
+        best = 0
+        for d in range(1, dim):
+            if q[d] > q[best]:
+                best = d
+        if q[best] <= 0.0:               # inside: out through the nearest face
+            n = [0.0, 0.0, 0.0]
+            n[best] = 1.0 if c[best] > 0.5 * (p[best] + p[3 + best]) else -1.0
+            return q[best], n[0], n[1], n[2]
+        out2 = 0.0
+        v = [0.0, 0.0, 0.0]
+        for d in range(dim):
+            if q[d] > 0.0:
+                centre = 0.5 * (p[d] + p[3 + d])
+                v[d] = q[d] * (1.0 if c[d] > centre else -1.0)
+                out2 += q[d] * q[d]
+        dist = np.sqrt(out2)
+        return dist, v[0] / dist, v[1] / dist, v[2] / dist
+    # polygon: nearest edge, inside by the crossing rule
+    best2 = 1e300
+    nx = 0.0
+    ny = 0.0
+    inside = False
+    for k in range(first, last):
+        a = vertices[k]
+        b = vertices[first + (k - first + 1) % (last - first)]
+        ex, ey = b[0] - a[0], b[1] - a[1]
+        t = ((x - a[0]) * ex + (y - a[1]) * ey) / (ex * ex + ey * ey)
+        t = min(max(t, 0.0), 1.0)
+        px, py = a[0] + t * ex - x, a[1] + t * ey - y
+        d2 = px * px + py * py
+        if d2 < best2:
+            best2 = d2
+            nx, ny = -px, -py
+        if (a[1] > y) != (b[1] > y) and x < a[0] + (y - a[1]) * ex / ey:
+            inside = not inside
+    dist = np.sqrt(best2)
+    if dist == 0.0:
+        return 0.0, 0.0, 1.0, 0.0
+    if inside:
+        return -dist, -nx / dist, -ny / dist, 0.0
+    return dist, nx / dist, ny / dist, 0.0
+
+
+@numba.njit(cache=True)
+def nearest(x, y, z, dim, kinds, params, first, last, vertices):
+    """The smallest signed distance over all shapes, with its outward normal."""
+    best, bx, by, bz = 1e300, 0.0, 0.0, 0.0
+    for s in range(len(kinds)):
+        d, nx, ny, nz = shape_distance(x, y, z, dim, kinds[s], params[s], first[s], last[s], vertices)
+        if d < best:
+            best, bx, by, bz = d, nx, ny, nz
+    return best, bx, by, bz
+
+
+@numba.njit(parallel=True, cache=True)
+def signed_distances(pos, n, kinds, params, first, last, vertices, out):
+    dim = pos.shape[1]
+    for i in numba.prange(n):
+        z = pos[i, 2] if dim == 3 else 0.0
+        out[i] = nearest(pos[i, 0], pos[i, 1], z, dim, kinds, params, first, last, vertices)[0]
+
+
+@numba.njit(parallel=True, cache=True)
+def push_out(pos, vel, n, dt, kinds, params, first, last, vertices):
+    """Put every particle found inside an obstacle back where it entered: on the segment from
+    where it was this substep (x − dt·v, the integrator's own step) to where it is, found by
+    bisection — not at the nearest face, which for a thin or tall obstacle can be the far
+    side. A particle that was inside already goes to the nearest face. Its inward normal
+    velocity is removed (the tangential part slides on)."""
+    dim = pos.shape[1]
+    for i in numba.prange(n):
+        x = pos[i, 0]
+        y = pos[i, 1]
+        z = pos[i, 2] if dim == 3 else 0.0
+        d, nx, ny, nz = nearest(x, y, z, dim, kinds, params, first, last, vertices)
+        if d >= 0.0:
+            continue
+        ox = x - dt * vel[i, 0]
+        oy = y - dt * vel[i, 1]
+        oz = z - dt * vel[i, 2] if dim == 3 else 0.0
+        d0, mx, my, mz = nearest(ox, oy, oz, dim, kinds, params, first, last, vertices)
+        if d0 >= 0.0:
+            outside, inside = 0.0, 1.0          # fractions of the way from old to new
+            for _ in range(30):
+                t = 0.5 * (outside + inside)
+                dt_, mx, my, mz = nearest(ox + t * (x - ox), oy + t * (y - oy),
+                                          oz + t * (z - oz), dim, kinds, params, first, last,
+                                          vertices)
+                if dt_ >= 0.0:
+                    outside = t
+                else:
+                    inside = t
+            x, y, z = ox + outside * (x - ox), oy + outside * (y - oy), oz + outside * (z - oz)
+            d, nx, ny, nz = nearest(x, y, z, dim, kinds, params, first, last, vertices)
+            d = min(d, 0.0)
+        pos[i, 0] = x - d * nx
+        pos[i, 1] = y - d * ny
+        vn = vel[i, 0] * nx + vel[i, 1] * ny
+        if dim == 3:
+            pos[i, 2] = z - d * nz
+            vn += vel[i, 2] * nz
+        if vn < 0.0:
+            vel[i, 0] -= vn * nx
+            vel[i, 1] -= vn * ny
+            if dim == 3:
+                vel[i, 2] -= vn * nz
