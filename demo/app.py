@@ -38,6 +38,7 @@ DEMO_SCENES = [
     ("honey, 1e4 Pa·s (implicit viscosity)", "honey", {}),
     ("tilted tank (turning gravity)", "tilt", {}),
     ("obstacles the water flows around", "obstacles", {}),
+    ("wave maker (a moving paddle, a beach)", "wave_maker", {}),
 ]
 
 

@@ -217,6 +217,8 @@ class BoundaryParticles:
     position: np.ndarray         # (M, dim)
     volume: np.ndarray           # (M,) m^dim
     start: np.ndarray            # (cells+1,) int64
+    # (M,) int64: −1 for the walls, k for obstacle k (systems/obstacle.py moves its own)
+    owner: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
 
 
 # --- effects ---------------------------------------------------------------------------------

@@ -27,6 +27,18 @@ from .schedule import SOLVERS, FluidProcessor, StepInfo, solver_settings_class
 
 STANDARD_GRAVITY = 9.81
 STATE_EQUATIONS = {"linear": 1.0, "tait": 7.0}
+
+
+def resort_boundary(boundary, grid):
+    """Sort the boundary particles (positions, volumes, owners) by cell again, after some
+    were added or moved."""
+    pos = boundary.position
+    order = np.zeros(len(pos), np.int64)
+    sort_by_cell(pos, len(pos), grid.origin, grid.inv_cell, grid.dims, boundary.start,
+                 np.zeros_like(grid.fill), np.zeros(len(pos), np.int64), order)
+    boundary.position = np.ascontiguousarray(pos[order])
+    boundary.volume = boundary.volume[order].copy()
+    boundary.owner = boundary.owner[order].copy()
 VISCOSITY_SOLVERS = ("auto", "explicit", "implicit")
 _world_ids = itertools.count()
 
@@ -449,17 +461,16 @@ class Simulation:
         usual = min(c.max_dt, c.cfl * self.h / signal)
         return "explicit" if 0.125 * self.h ** 2 * body.rest_density / body.viscosity >= usual else "implicit"
 
-    def add_boundary(self, positions):
-        """Add static boundary particles (an obstacle's, sampled on the fluid's rest lattice so
-        their Akinci volume is the lattice's, as for the walls) and re-sort them by cell."""
+    def add_boundary(self, positions, owner=-1):
+        """Add boundary particles (an obstacle's, sampled on the fluid's rest lattice so their
+        Akinci volume is the lattice's, as for the walls; ``owner`` its index) and re-sort
+        them by cell."""
         b = self._boundary
         pos = np.concatenate([b.position, np.asarray(positions, self.dtype)])
         vol = np.concatenate([b.volume, np.full(len(positions), b.volume[0], self.dtype)])
-        g = self._grid
-        order = np.zeros(len(pos), np.int64)
-        sort_by_cell(pos, len(pos), g.origin, g.inv_cell, g.dims, b.start,
-                     np.zeros_like(g.fill), np.zeros(len(pos), np.int64), order)
-        b.position, b.volume = np.ascontiguousarray(pos[order]), vol[order].copy()
+        own = np.concatenate([b.owner, np.full(len(positions), owner, np.int64)])
+        b.position, b.volume, b.owner = pos, vol, own
+        resort_boundary(b, self._grid)
 
     def remove_particles(self, where):
         """Remove the particles for which ``where(positions)`` (a boolean per row) is True;
@@ -478,7 +489,8 @@ class Simulation:
         order = np.zeros(len(pos), np.int64)
         sort_by_cell(pos, len(pos), g.origin, g.inv_cell, g.dims, start,
                      np.zeros_like(g.fill), np.zeros(len(pos), np.int64), order)
-        return BoundaryParticles(np.ascontiguousarray(pos[order]), vol[order].copy(), start)
+        return BoundaryParticles(np.ascontiguousarray(pos[order]), vol[order].copy(), start,
+                                 np.full(len(pos), -1, np.int64))
 
     def _fluid_height(self):
         n = self._fluid.count

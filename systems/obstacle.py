@@ -8,8 +8,11 @@ density, pressure and every solver treat it exactly as they treat the walls (Aki
 a particle found inside (signed distance < 0) is put back on the surface and loses its inward
 normal velocity. A particle moves at most λh per substep (the CFL), so an obstacle at least h
 thick cannot be tunnelled through: no leaks at any speed the CFL allows (tested with a jet).
-Fluid inside an obstacle when it is added is removed. Kinematic (moving) obstacles are not
-supported yet.
+Fluid inside an obstacle when it is added is removed. Kinematic obstacles move on a script
+(amplitude · sin(2πt/period)); ``ObstacleMotion`` moves them and their boundary particles at
+the start of each substep, and the push-out works relative to their velocity. The solvers
+still see their boundary particles as at rest (the wall model has no boundary velocity), so a
+moving obstacle pushes water by displacement, not by drag.
 """
 from dataclasses import dataclass, field
 
@@ -18,8 +21,9 @@ import numba
 import numpy as np
 
 from engine import checks
-from engine.components import Fluid, Position, Velocity
-from engine.schedule import CONSTRAINTS
+from engine.components import BoundaryParticles, CellGrid, Fluid, Position, Velocity
+from engine.schedule import CONSTRAINTS, SOURCES
+from engine.simulation import resort_boundary
 
 CIRCLE, BOX, POLYGON = 0, 1, 2
 
@@ -33,10 +37,22 @@ class Obstacles:
     first: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     last: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     vertices: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    # scripted motion: offset(t) = amplitude · sin(2π t / period); velocity is its rate now
+    amplitude: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    period: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    offset: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    velocity: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    time: float = 0.0
 
-    def add(self, kind, params=(), vertices=()):
+    def add(self, kind, params=(), vertices=(), amplitude=(0.0, 0.0, 0.0), period=1.0):
         p = np.zeros(7)
         p[:len(params)] = params
+        a = np.zeros(3)
+        a[:len(amplitude)] = amplitude
+        self.amplitude = np.vstack([self.amplitude, a])
+        self.period = np.append(self.period, period)
+        self.offset = np.vstack([self.offset, np.zeros(3)])
+        self.velocity = np.vstack([self.velocity, np.zeros(3)])
         verts = np.asarray(vertices, np.float64).reshape(-1, 2)
         self.first = np.append(self.first, len(self.vertices))
         self.vertices = np.ascontiguousarray(np.concatenate([self.vertices, verts]))
@@ -52,11 +68,16 @@ class ObstacleCollision(esper.Processor):
     requires = (Fluid, Obstacles, Position, Velocity)
 
     @staticmethod
-    def attach(sim, shape, centre=None, radius=None, lo=None, hi=None, points=None):
+    def attach(sim, shape, centre=None, radius=None, lo=None, hi=None, points=None,
+               amplitude=None, period=2.0):
         """``shape`` "circle" (centre, radius; a sphere in 3D), "box" (lo, hi) or "polygon"
-        (points: the 2D outline, in order)."""
+        (points: the 2D outline, in order). With ``amplitude`` (a vector, m) the obstacle is
+        kinematic: it moves by amplitude·sin(2πt/period) — a paddle, a wave maker."""
         checks.choice("shape", shape, ("circle", "box", "polygon"))
         dim = sim.dim
+        moving = amplitude is not None
+        amplitude = np.zeros(dim) if amplitude is None else checks.vector("amplitude", amplitude, dim)
+        period = checks.number("period", period, positive=True)
         if shape == "circle":
             c = checks.vector("centre", centre, dim)
             r = checks.number("radius", radius, positive=True)
@@ -69,8 +90,9 @@ class ObstacleCollision(esper.Processor):
             # the wall's collision puts back on the floor could sit on the box's bottom face,
             # "outside" it, and slide underneath (measured: a leak under a floor-to-ceiling wall)
             d_lo, d_hi = sim.domain
-            lo = np.where(lo <= d_lo + 1e-9, d_lo - sim.h, lo)
-            hi = np.where(hi >= d_hi - 1e-9, d_hi + sim.h, hi)
+            if not moving:
+                lo = np.where(lo <= d_lo + 1e-9, d_lo - sim.h, lo)
+                hi = np.where(hi >= d_hi - 1e-9, d_hi + sim.h, hi)
             pad = [0.0] * (3 - dim)
             kind, params, verts = BOX, [*lo, *pad, *hi, *pad], ()
         else:
@@ -81,7 +103,7 @@ class ObstacleCollision(esper.Processor):
                 raise ValueError("a polygon obstacle needs at least 3 points")
             kind, params = POLYGON, []
         obstacles = sim.components_of(Obstacles) or sim.attach(Obstacles())
-        obstacles.add(kind, params, verts)
+        obstacles.add(kind, params, verts, amplitude, period)
         one = Obstacles()
         one.add(kind, params, verts)
         s, h = sim.spacing, sim.h
@@ -90,14 +112,45 @@ class ObstacleCollision(esper.Processor):
         sites = np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")], axis=1)
         depth = np.empty(len(sites))
         signed_distances(sites, len(sites), one.kinds, one.params, one.first, one.last, one.vertices, depth)
-        sim.add_boundary(sites[(depth <= 0.0) & (depth >= -h)])
+        sim.add_boundary(sites[(depth <= 0.0) & (depth >= -h)], owner=len(obstacles.kinds) - 1)
         sim.remove_particles(lambda x: _inside(x, one))
         return obstacles
 
     def process(self, dt):
         for _, (fluid, obs, pos, vel) in esper.get_components(*self.requires):
             push_out(pos.data, vel.data, fluid.count, dt, obs.kinds, obs.params, obs.first,
-                     obs.last, obs.vertices)
+                     obs.last, obs.vertices, obs.velocity)
+
+
+class ObstacleMotion(esper.Processor):
+    """Moves the kinematic obstacles (those with an amplitude) and their boundary particles at
+    the start of each substep, then sorts the boundary particles by cell again."""
+    name = "obstacle_motion"
+    stage = SOURCES
+    requires = (Fluid, Obstacles, BoundaryParticles, CellGrid)
+
+    def process(self, dt):
+        for _, (_, obs, boundary, grid) in esper.get_components(*self.requires):
+            moving = np.flatnonzero(np.any(obs.amplitude != 0.0, axis=1))
+            if len(moving) == 0 or dt <= 0.0:
+                continue
+            obs.time += dt
+            dim = boundary.position.shape[1]
+            for k in moving:
+                w = 2.0 * np.pi / obs.period[k]
+                new = obs.amplitude[k] * np.sin(w * obs.time)
+                shift = new - obs.offset[k]
+                obs.offset[k] = new
+                obs.velocity[k] = obs.amplitude[k] * w * np.cos(w * obs.time)
+                if obs.kinds[k] == CIRCLE:
+                    obs.params[k, :3] += shift
+                elif obs.kinds[k] == BOX:
+                    obs.params[k, :3] += shift
+                    obs.params[k, 3:6] += shift
+                else:
+                    obs.vertices[obs.first[k]:obs.last[k]] += shift[:2]
+                boundary.position[boundary.owner == k] += shift[:dim]
+            resort_boundary(boundary, grid)
 
 
 def _inside(x, obstacles):
@@ -178,6 +231,17 @@ def nearest(x, y, z, dim, kinds, params, first, last, vertices):
     return best, bx, by, bz
 
 
+@numba.njit(cache=True)
+def nearest_shape(x, y, z, dim, kinds, params, first, last, vertices):
+    """Index of the shape with the smallest signed distance."""
+    best, which = 1e300, 0
+    for s in range(len(kinds)):
+        d = shape_distance(x, y, z, dim, kinds[s], params[s], first[s], last[s], vertices)[0]
+        if d < best:
+            best, which = d, s
+    return which
+
+
 @numba.njit(parallel=True, cache=True)
 def signed_distances(pos, n, kinds, params, first, last, vertices, out):
     dim = pos.shape[1]
@@ -187,12 +251,13 @@ def signed_distances(pos, n, kinds, params, first, last, vertices, out):
 
 
 @numba.njit(parallel=True, cache=True)
-def push_out(pos, vel, n, dt, kinds, params, first, last, vertices):
+def push_out(pos, vel, n, dt, kinds, params, first, last, vertices, shape_velocity):
     """Put every particle found inside an obstacle back where it entered: on the segment from
     where it was this substep (x − dt·v, the integrator's own step) to where it is, found by
     bisection — not at the nearest face, which for a thin or tall obstacle can be the far
     side. A particle that was inside already goes to the nearest face. Its inward normal
-    velocity is removed (the tangential part slides on)."""
+    velocity relative to the obstacle is removed (the tangential part slides on); motion is
+    taken relative to a moving obstacle."""
     dim = pos.shape[1]
     for i in numba.prange(n):
         x = pos[i, 0]
@@ -201,9 +266,13 @@ def push_out(pos, vel, n, dt, kinds, params, first, last, vertices):
         d, nx, ny, nz = nearest(x, y, z, dim, kinds, params, first, last, vertices)
         if d >= 0.0:
             continue
-        ox = x - dt * vel[i, 0]
-        oy = y - dt * vel[i, 1]
-        oz = z - dt * vel[i, 2] if dim == 3 else 0.0
+        s = nearest_shape(x, y, z, dim, kinds, params, first, last, vertices)
+        ux = shape_velocity[s, 0]
+        uy = shape_velocity[s, 1]
+        uz = shape_velocity[s, 2]
+        ox = x - dt * (vel[i, 0] - ux)
+        oy = y - dt * (vel[i, 1] - uy)
+        oz = z - dt * (vel[i, 2] - uz) if dim == 3 else 0.0
         d0, mx, my, mz = nearest(ox, oy, oz, dim, kinds, params, first, last, vertices)
         if d0 >= 0.0:
             outside, inside = 0.0, 1.0          # fractions of the way from old to new
@@ -221,10 +290,10 @@ def push_out(pos, vel, n, dt, kinds, params, first, last, vertices):
             d = min(d, 0.0)
         pos[i, 0] = x - d * nx
         pos[i, 1] = y - d * ny
-        vn = vel[i, 0] * nx + vel[i, 1] * ny
+        vn = (vel[i, 0] - ux) * nx + (vel[i, 1] - uy) * ny
         if dim == 3:
             pos[i, 2] = z - d * nz
-            vn += vel[i, 2] * nz
+            vn += (vel[i, 2] - uz) * nz
         if vn < 0.0:
             vel[i, 0] -= vn * nx
             vel[i, 1] -= vn * ny

@@ -176,3 +176,22 @@ def test_bad_obstacles_are_refused():
                             (dict(shape="polygon", points=[(0, 0), (1, 1)]), "3 points")]:
         with pytest.raises((ValueError, TypeError), match=message):
             sim.add_effect("obstacle", **params)
+
+
+def test_a_moving_paddle_makes_waves_and_lets_nobody_inside():
+    sim = scenes.build("wave_maker")
+    from systems.obstacle import Obstacles, signed_distances
+    obstacles = sim.components_of(Obstacles)
+    calm = sim.positions[:, 1].max()
+    highest = moved = 0.0
+    for _ in range(120):
+        sim.step(1 / 60)
+        x = sim.positions
+        d = np.empty(len(x))
+        signed_distances(x, len(x), obstacles.kinds, obstacles.params, obstacles.first,
+                         obstacles.last, obstacles.vertices, d)
+        assert d.min() > -1e-9 and np.all(np.isfinite(x))
+        highest = max(highest, x[x[:, 0] > 1.0, 1].max())
+        moved = max(moved, abs(obstacles.offset[0, 0]))
+    assert moved > 0.19                               # the paddle swung its 0.2 m
+    assert highest > calm + 0.05                      # a wave ran down the tank
