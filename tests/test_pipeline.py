@@ -67,9 +67,15 @@ def test_timings_name_every_system_that_ran_and_only_those():
     sim = scenes.dam_break(spacing=0.1)
     sim.step(1 / 60)
     assert list(sim.timings) == SYSTEMS
-    sources = ["emit", "drain", "gravity_turn"]       # effects' systems, slotted by their stage
-    assert substep_names("wcsph") == (sources + SYSTEMS[:3] + ["viscosity_implicit", "xsph", "stir"]
-                                      + SYSTEMS[3:5] + ["obstacle"] + SYSTEMS[5:])
+    from systems import REGISTRY
+    from engine.schedule import CONSTRAINTS, FORCES, SOURCES
+
+    def stage(slot):                                   # effects' systems, slotted by stage
+        return [n for n, c in REGISTRY.items() if getattr(c, "stage", None) == slot]
+    assert "emit" in stage(SOURCES) and "obstacle" in stage(CONSTRAINTS)
+    assert substep_names("wcsph") == (stage(SOURCES) + SYSTEMS[:3]
+                                      + ["viscosity_implicit", "xsph", "stir"] + stage(FORCES)
+                                      + SYSTEMS[3:5] + stage(CONSTRAINTS) + SYSTEMS[5:])
     assert all(ms >= 0 for ms in sim.timings.values())
     dry = Simulation(domain=(1.0, 1.0), spacing=0.05,
                      material=materials.FluidMaterial("inviscid", 1000.0, viscosity=0.0))
