@@ -28,6 +28,7 @@ from engine.components import (Acceleration, BoundaryNeighbours, BoundaryParticl
                                Fluid, FluidNeighbours, Gravity, Kernel, Mass, Material,
                                ParticleArray, Position, Pressure, StepControl, Velocity)
 from engine.kernels import FASTMATH, fixed_order_mean, spiky_gradient
+from systems.integrate import predict_velocity
 
 
 class DFSPHDensityKappa(ParticleArray):
@@ -160,14 +161,6 @@ def compute_factors(pos, mass, n, index, count, b_pos, b_volume, b_index, b_coun
             sz += w * gz
         denominator = sx * sx + sy * sy + (sz * sz if dim == 3 else 0.0) + squares
         factor[i] = rho[i] / denominator if denominator > 1e-9 else 0.0
-
-
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
-def predict_velocity(vel, acc, gravity, n, dt, v_star):
-    dim = vel.shape[1]
-    for i in numba.prange(n):
-        for d in range(dim):
-            v_star[i, d] = vel[i, d] + dt * (acc[i, d] + gravity[d])
 
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)

@@ -47,6 +47,16 @@ def symplectic_euler(pos, vel, acc, n, gravity, dt):
 
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+def predict_velocity(vel, acc, gravity, n, dt, v_star):
+    """v* = v + dt (a + g): the velocity Integrate would give now, for solvers that correct it
+    first (DFSPH's pressure solve, implicit viscosity)."""
+    dim = vel.shape[1]
+    for i in numba.prange(n):
+        for d in range(dim):
+            v_star[i, d] = vel[i, d] + dt * (acc[i, d] + gravity[d])
+
+
+@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
 def max_speed(vel, n):
     """Largest |v| over rows 0..n-1 (a max: exact whatever the thread count)."""
     dim = vel.shape[1]

@@ -35,6 +35,7 @@ import numpy as np
 from engine.components import (Acceleration, BoundaryNeighbours, BoundaryParticles, Density,
                                Fluid, FluidNeighbours, Gravity, Kernel, Mass, Position, Velocity)
 from engine.kernels import FASTMATH, separation, spiky_grad_factor
+from systems.integrate import predict_velocity
 
 BLOCK = 256   # rows per partial sum of a dot product (fixed: sums must not follow the threads)
 
@@ -204,15 +205,6 @@ def new_direction(n, beta, z, p):
 
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
-def predict(vel, acc, gravity, n, dt, x):
-    """x = v* = v + dt (a + g): the right-hand side and the starting guess."""
-    dim = vel.shape[1]
-    for i in numba.prange(n):
-        for d in range(dim):
-            x[i, d] = vel[i, d] + dt * (acc[i, d] + gravity[d])
-
-
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
 def hand_over(vel, n, x, gravity, inv_dt, acc):
     """aᵢ = (xᵢ − vᵢ)/dt − g: Integrate's v += dt (a + g) then lands on the solved velocity."""
     dim = vel.shape[1]
@@ -237,7 +229,7 @@ def solve(pos, vel, mass, rho, n, index, count, bpos, bvol, bindex, bcount, h, c
     relative residual)."""
     dim = pos.shape[1]
     coeff = dt * 2.0 * (dim + 2) * mu
-    predict(vel, acc, gravity, n, dt, x)
+    predict_velocity(vel, acc, gravity, n, dt, x)       # v*: right-hand side and first guess
     apply_matrix(pos, mass, rho, n, index, count, bpos, bvol, bindex, bcount, h, c_grad, coeff,
                  x, ap, diag, True, partial)
     start(x, mass, n, ap, r, z, p, diag, partial)
