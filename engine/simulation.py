@@ -194,7 +194,7 @@ class Simulation:
         self._planned_height = 0.0
         self._effects = []
         if viscosity and body.viscosity > 0:
-            components.append(self._viscosity_component(viscosity_solver))
+            components.extend(self._viscosity_components(viscosity_solver))
             self._effects.append("viscosity")
         if solver == "wcsph":
             self._eos = WCSPH(sound_speed or 1.0, STATE_EQUATIONS[state_equation], alpha,
@@ -435,16 +435,17 @@ class Simulation:
         with self._in_world():
             particles.reserve(esper.components_for_entity(self._entity), needed)
 
-    def _viscosity_component(self, choice):
-        """The Viscosity (explicit, with its time-step limit) or ImplicitViscosity component
-        for this body's material."""
+    def _viscosity_components(self, choice):
+        """[Viscosity] (explicit, with its time-step limit) or [ImplicitViscosity, its warm
+        start array] for this body's material."""
         body = self._material
         if self._viscosity_solver(choice, body, self.solver, self._sound_speed_given) == "implicit":
-            from systems.viscosity_implicit import ImplicitViscosity
+            from systems.viscosity_implicit import ImplicitViscosity, ViscousCorrection
             self._control.viscous_dt = float("inf")
-            return ImplicitViscosity(body.viscosity)
+            return [ImplicitViscosity(body.viscosity),
+                    ViscousCorrection(np.zeros((self._fluid.capacity, self.dim), self.dtype))]
         self._control.viscous_dt = 0.125 * self.h ** 2 * body.rest_density / body.viscosity
-        return Viscosity(body.viscosity)
+        return [Viscosity(body.viscosity)]
 
     def _viscosity_solver(self, choice, body, solver, sound_speed):
         """"explicit" or "implicit" for ``choice`` ("auto": explicit when its limit 0.125 h² ρ0/μ

@@ -28,10 +28,10 @@ class ViscosityForce(esper.Processor):
         if sim.material.viscosity <= 0:
             raise ValueError(f"material {sim.material.name!r} has no viscosity to simulate")
         from engine.components import Viscosity as Explicit
-        from systems.viscosity_implicit import ImplicitViscosity
-        for kind in (Explicit, ImplicitViscosity):
+        from systems.viscosity_implicit import ImplicitViscosity, ViscousCorrection
+        for kind in (Explicit, ImplicitViscosity, ViscousCorrection):
             sim.detach(kind)
-        return sim.attach(sim._viscosity_component(solver))
+        return [sim.attach(c) for c in sim._viscosity_components(solver)][0]
     requires = (Fluid, Viscosity, Position, Velocity, Mass, Density, Acceleration, Kernel,
                 FluidNeighbours)
 

@@ -21,9 +21,11 @@ no-slip: each wall particle acts as still fluid of density ρ0 (it only adds to 
 The solution v is handed to Integrate as the acceleration aᵢ = (v − vᵢ)/dt − g, so the pressure
 solvers see it like any other force. CG's dot products are summed per fixed block of rows and
 then in block order, so the iteration count and result do not depend on the thread count.
-Stopping early under-applies viscosity rather than destabilising: measured, a 700-particle
-honey dam break needs 96–97 of the 100 iterations, a 2,800-particle one stops at 100 with a
-3 % residual (``converged`` is then False). Runs only on bodies with an ImplicitViscosity component (``Simulation`` attaches it instead of
+Each particle carries its last viscous velocity change (``ViscousCorrection``) as the next
+solve's first guess (Weiler et al.'s warm start): measured on the honey scene, 43 iterations
+at 660 particles and 63 at 2,640, where a start from v* needed 96–100 and stopped unconverged
+at 2,800. Stopping early (``converged`` False) under-applies viscosity rather than
+destabilising. Runs only on bodies with an ImplicitViscosity component (``Simulation`` attaches it instead of
 ``Viscosity`` when explicit viscosity would limit the time step; see ``viscosity_solver``).
 """
 from dataclasses import dataclass, field
@@ -33,11 +35,17 @@ import numba
 import numpy as np
 
 from engine.components import (Acceleration, BoundaryNeighbours, BoundaryParticles, Density,
-                               Fluid, FluidNeighbours, Gravity, Kernel, Mass, Position, Velocity)
+                               Fluid, FluidNeighbours, Gravity, Kernel, Mass, ParticleArray,
+                               Position, Velocity)
 from engine.kernels import FASTMATH, separation, spiky_grad_factor
 from systems.integrate import predict_velocity
 
 BLOCK = 256   # rows per partial sum of a dot product (fixed: sums must not follow the threads)
+
+
+class ViscousCorrection(ParticleArray):
+    """(capacity, dim) m/s: the velocity change the last solve made, v − v*, carried by each
+    particle as the next solve's first guess (Weiler et al.'s warm start)."""
 
 
 @dataclass(eq=False)
@@ -59,7 +67,7 @@ class ImplicitViscosity:
         Jacobi diagonal and the per-block partial sums."""
         x = self.scratch.get("x")
         if x is None or x.shape[0] < capacity or x.shape[1] != dim:
-            for key in ("x", "r", "z", "p", "ap", "diag"):
+            for key in ("b", "x", "r", "z", "p", "ap", "diag"):
                 self.scratch[key] = np.zeros((capacity, dim))
             self.scratch["partial"] = np.zeros((capacity // BLOCK + 1, 2))
         return self.scratch
@@ -68,12 +76,14 @@ class ImplicitViscosity:
 class ImplicitViscositySolve(esper.Processor):
     name = "viscosity_implicit"
     requires = (Fluid, ImplicitViscosity, Position, Velocity, Mass, Density, Acceleration,
-                Kernel, FluidNeighbours, BoundaryParticles, BoundaryNeighbours, Gravity)
+                Kernel, FluidNeighbours, BoundaryParticles, BoundaryNeighbours, Gravity,
+                ViscousCorrection)
 
     def process(self, dt):
         if dt <= 0.0:
             return
-        for _, (fluid, visc, pos, vel, mass, rho, acc, kernel, nbrs, boundary, bnbrs, gravity) in esper.get_components(*self.requires):
+        for _, (fluid, visc, pos, vel, mass, rho, acc, kernel, nbrs, boundary, bnbrs, gravity,
+                warm) in esper.get_components(*self.requires):
             if fluid.count == 0:
                 continue
             s = visc.fit(fluid.capacity, pos.data.shape[1])
@@ -81,8 +91,8 @@ class ImplicitViscositySolve(esper.Processor):
                 pos.data, vel.data, mass.data, rho.data, fluid.count, nbrs.index, nbrs.count,
                 boundary.position, boundary.volume, bnbrs.index, bnbrs.count, kernel.h,
                 kernel.spiky_grad, visc.dynamic, dt, visc.tolerance,
-                visc.floor, visc.max_iterations, s["x"], s["r"], s["z"], s["p"], s["ap"],
-                s["diag"], s["partial"], acc.data, gravity.vector)
+                visc.floor, visc.max_iterations, s["b"], s["x"], s["r"], s["z"], s["p"], s["ap"],
+                s["diag"], s["partial"], acc.data, gravity.vector, warm.data)
             visc.converged = visc.iterations < visc.max_iterations
 
 
@@ -224,15 +234,19 @@ def block_sum(partial, n, column):
 
 @numba.njit(cache=True)
 def solve(pos, vel, mass, rho, n, index, count, bpos, bvol, bindex, bcount, h, c_grad, mu, dt,
-          tolerance, floor, max_iterations, x, r, z, p, ap, diag, partial, acc, gravity):
-    """Preconditioned CG on (M + dt L) v = M v*, started from v*. Returns (iterations,
-    relative residual)."""
+          tolerance, floor, max_iterations, b, x, r, z, p, ap, diag, partial, acc, gravity,
+          warm):
+    """Preconditioned CG on (M + dt L) v = M v*, started from v* plus the particle's last
+    viscous velocity change (``warm``, updated here). Returns (iterations, relative residual)."""
     dim = pos.shape[1]
     coeff = dt * 2.0 * (dim + 2) * mu
-    predict_velocity(vel, acc, gravity, n, dt, x)       # v*: right-hand side and first guess
+    predict_velocity(vel, acc, gravity, n, dt, b)       # v*: the right-hand side
+    for i in range(n):
+        for d in range(dim):
+            x[i, d] = b[i, d] + warm[i, d]
     apply_matrix(pos, mass, rho, n, index, count, bpos, bvol, bindex, bcount, h, c_grad, coeff,
                  x, ap, diag, True, partial)
-    start(x, mass, n, ap, r, z, p, diag, partial)
+    start(b, mass, n, ap, r, z, p, diag, partial)
     rz = block_sum(partial, n, 0)
     bb = block_sum(partial, n, 1)
     mean_mass = 0.0
@@ -257,5 +271,8 @@ def solve(pos, vel, mass, rho, n, index, count, bpos, bvol, bindex, bcount, h, c
         new_direction(n, rz_new / rz if rz > 0.0 else 0.0, z, p)
         rz = rz_new
         iterations += 1
+    for i in range(n):
+        for d in range(dim):
+            warm[i, d] = x[i, d] - b[i, d]
     hand_over(vel, n, x, gravity, 1.0 / dt, acc)
     return iterations, np.sqrt(rr / bb) if bb > 0.0 else 0.0
