@@ -11,6 +11,8 @@ import math
 
 import numpy as np
 
+from .components import BoundaryParticles
+from .grid import sort_by_cell
 from .lattice import lattice_kernel_sum
 
 
@@ -34,3 +36,25 @@ def wall_particles(lo, hi, spacing: float, h: float, density_code: int = 0):
     positions = np.stack([g[~interior] for g in grids], axis=1)
     volume = 1.0 / lattice_kernel_sum(spacing, h, dim, density_code)
     return np.ascontiguousarray(positions), np.full(len(positions), volume)
+
+
+def walls(domain, spacing, h, density_code, dtype, grid):
+    """The BoundaryParticles of the box ``domain`` in the particles' ``dtype``, sorted by the
+    cells of ``grid``; every one owned by the walls (owner −1)."""
+    pos, vol = wall_particles(domain.lo, domain.hi, spacing, h, density_code)
+    particles = BoundaryParticles(pos.astype(dtype), vol.astype(dtype),
+                                  np.zeros_like(grid.start), np.full(len(pos), -1, np.int64))
+    resort(particles, grid)
+    return particles
+
+
+def resort(boundary, grid):
+    """Sort the boundary particles (positions, volumes, owners) by cell again, after some
+    were added or moved."""
+    pos = boundary.position
+    order = np.zeros(len(pos), np.int64)
+    sort_by_cell(pos, len(pos), grid.origin, grid.inv_cell, grid.dims, boundary.start,
+                 np.zeros_like(grid.fill), np.zeros(len(pos), np.int64), order)
+    boundary.position = np.ascontiguousarray(pos[order])
+    boundary.volume = boundary.volume[order].copy()
+    boundary.owner = boundary.owner[order].copy()

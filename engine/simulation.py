@@ -12,33 +12,22 @@ import esper
 import numpy as np
 
 from . import checks, particles
-from .boundary import wall_particles
+from . import boundary
 from .lattice import lattice_kernel_sum, spiky_gradient_normalisation
-from .components import (WCSPH, Acceleration, BoundaryNeighbours, BoundaryParticles, CellGrid,
-                         Density, Domain, Fluid, FluidNeighbours, Gravity, Kernel, Mass,
-                         Material, ParticleArray, ParticleId, Position, Pressure, StepControl,
-                         Stirrer, Velocity, Viscosity, Walls)
-from .grid import grid_shape, sort_by_cell
+from .components import (WCSPH, Acceleration, BoundaryNeighbours, CellGrid, Density, Domain,
+                         Fluid, FluidNeighbours, Gravity, Kernel, Mass, Material, ParticleId,
+                         Position, Pressure, StepControl, Stirrer, Velocity, Walls)
+from .grid import grid_shape
 from .kernels import DENSITY_KERNELS, constants, density_constant
 from .materials import material as resolve_material
 from .presets import PRESETS, SOLVER_DEFAULTS
+from .viscosity import viscosity_components
 from .world import WorldSwitch
 from .schedule import SOLVERS, FluidProcessor, StepInfo, solver_settings_class
 
 STANDARD_GRAVITY = 9.81
 STATE_EQUATIONS = {"linear": 1.0, "tait": 7.0}
 
-
-def resort_boundary(boundary, grid):
-    """Sort the boundary particles (positions, volumes, owners) by cell again, after some
-    were added or moved."""
-    pos = boundary.position
-    order = np.zeros(len(pos), np.int64)
-    sort_by_cell(pos, len(pos), grid.origin, grid.inv_cell, grid.dims, boundary.start,
-                 np.zeros_like(grid.fill), np.zeros(len(pos), np.int64), order)
-    boundary.position = np.ascontiguousarray(pos[order])
-    boundary.volume = boundary.volume[order].copy()
-    boundary.owner = boundary.owner[order].copy()
 VISCOSITY_SOLVERS = ("auto", "explicit", "implicit")
 _world_ids = itertools.count()
 
@@ -81,7 +70,7 @@ class Simulation:
         (systems/viscosity_force.py) is cheap but stable only for dt ≤ 0.125 h² ρ0/μ, a limit
         the substeps then obey; implicit (systems/viscosity_implicit.py, Weiler et al. 2018)
         costs a CG solve per substep and has no limit. "auto" picks explicit when its limit is
-        no shorter than the substep the scene takes anyway (see ``_viscosity_solver``).
+        no shorter than the substep the scene takes anyway (see engine.viscosity).
     dtype : "float64" (default) or "float32" for positions, velocities, masses, densities,
         pressures and accelerations (solver scratch stays float64): half the memory; aggregates agree within the stability
         suite's stated tolerance (tests/test_stability.py).
@@ -183,7 +172,7 @@ class Simulation:
         self._neighbours = FluidNeighbours(np.zeros((0, stride), np.int32), np.zeros(0, np.int32))
         self._boundary_neighbours = BoundaryNeighbours(np.zeros((0, stride), np.int32),
                                                        np.zeros(0, np.int32))
-        self._boundary = self._make_boundary()
+        self._boundary = boundary.walls(self._domain, spacing, h, density_code, self.dtype, self._grid)
         components = [self._fluid, self._kernel, Material(body.name, body.rest_density),
                       self._domain, Walls(restitution, friction), self._gravity, self._control,
                       self._grid, self._neighbours, self._boundary, self._boundary_neighbours,
@@ -194,7 +183,7 @@ class Simulation:
         self._planned_height = 0.0
         self._effects = []
         if viscosity and body.viscosity > 0:
-            components.extend(self._viscosity_components(viscosity_solver))
+            components.extend(viscosity_components(self, viscosity_solver))
             self._effects.append("viscosity")
         if solver == "wcsph":
             self._eos = WCSPH(sound_speed or 1.0, STATE_EQUATIONS[state_equation], alpha,
@@ -435,33 +424,6 @@ class Simulation:
         with self._in_world():
             particles.reserve(esper.components_for_entity(self._entity), needed)
 
-    def _viscosity_components(self, choice):
-        """[Viscosity] (explicit, with its time-step limit) or [ImplicitViscosity, its warm
-        start array] for this body's material."""
-        body = self._material
-        if self._viscosity_solver(choice, body, self.solver, self._sound_speed_given) == "implicit":
-            from systems.viscosity_implicit import ImplicitViscosity, ViscousCorrection
-            self._control.viscous_dt = float("inf")
-            return [ImplicitViscosity(body.viscosity),
-                    ViscousCorrection(np.zeros((self._fluid.capacity, self.dim), self.dtype))]
-        self._control.viscous_dt = 0.125 * self.h ** 2 * body.rest_density / body.viscosity
-        return [Viscosity(body.viscosity)]
-
-    def _viscosity_solver(self, choice, body, solver, sound_speed):
-        """"explicit" or "implicit" for ``choice`` ("auto": explicit when its limit 0.125 h² ρ0/μ
-        is at least an estimate of the substep the scene takes anyway — the CFL step at rest
-        for the domain's height, or max_dt; the force limit and the flow's speed are left out,
-        so explicit may still shorten some substeps, which stays stable)."""
-        if choice != "auto":
-            return choice
-        c = self._control
-        height = float(self._domain.hi[1] - self._domain.lo[1])
-        signal = sound_speed or self._auto_sound_speed(height)
-        if solver != "wcsph" or body.stiffness is not None:
-            signal = math.sqrt(body.stiffness) if solver == "wcsph" else signal / 10.0
-        usual = min(c.max_dt, c.cfl * self.h / signal)
-        return "explicit" if 0.125 * self.h ** 2 * body.rest_density / body.viscosity >= usual else "implicit"
-
     def add_boundary(self, positions, owner=-1):
         """Add boundary particles (an obstacle's, sampled on the fluid's rest lattice so their
         Akinci volume is the lattice's, as for the walls; ``owner`` its index) and re-sort
@@ -471,7 +433,7 @@ class Simulation:
         vol = np.concatenate([b.volume, np.full(len(positions), b.volume[0], self.dtype)])
         own = np.concatenate([b.owner, np.full(len(positions), owner, np.int64)])
         b.position, b.volume, b.owner = pos, vol, own
-        resort_boundary(b, self._grid)
+        boundary.resort(b, self._grid)
 
     def remove_particles(self, where):
         """Remove the particles for which ``where(positions)`` (a boolean per row) is True;
@@ -480,18 +442,6 @@ class Simulation:
             comps = esper.components_for_entity(self._entity)
         n = self._fluid.count
         return particles.remove(comps, ~np.asarray(where(self._arrays["position"].data[:n]), bool))
-
-    def _make_boundary(self):
-        pos, vol = wall_particles(self._domain.lo, self._domain.hi, self.spacing, self.h,
-                                  self._kernel.density_code)
-        pos, vol = pos.astype(self.dtype), vol.astype(self.dtype)
-        g = self._grid
-        start = np.zeros_like(g.start)
-        order = np.zeros(len(pos), np.int64)
-        sort_by_cell(pos, len(pos), g.origin, g.inv_cell, g.dims, start,
-                     np.zeros_like(g.fill), np.zeros(len(pos), np.int64), order)
-        return BoundaryParticles(np.ascontiguousarray(pos[order]), vol[order].copy(), start,
-                                 np.full(len(pos), -1, np.int64))
 
     def _fluid_height(self):
         n = self._fluid.count

@@ -13,7 +13,7 @@ import esper
 import numpy as np
 
 from engine import checks, particles
-from engine.components import Fluid, Kernel, Mass
+from engine.components import Fluid, Kernel
 from engine.schedule import SOURCES
 
 

@@ -23,7 +23,7 @@ import numpy as np
 from engine import checks
 from engine.components import BoundaryParticles, CellGrid, Fluid, Position, Velocity
 from engine.schedule import CONSTRAINTS, SOURCES
-from engine.simulation import resort_boundary
+from engine.boundary import resort as resort_boundary
 
 CIRCLE, BOX, POLYGON = 0, 1, 2
 

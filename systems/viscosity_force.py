@@ -31,7 +31,8 @@ class ViscosityForce(esper.Processor):
         from systems.viscosity_implicit import ImplicitViscosity, ViscousCorrection
         for kind in (Explicit, ImplicitViscosity, ViscousCorrection):
             sim.detach(kind)
-        return [sim.attach(c) for c in sim._viscosity_components(solver)][0]
+        from engine.viscosity import viscosity_components
+        return [sim.attach(c) for c in viscosity_components(sim, solver)][0]
     requires = (Fluid, Viscosity, Position, Velocity, Mass, Density, Acceleration, Kernel,
                 FluidNeighbours)
 
