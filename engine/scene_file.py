@@ -75,25 +75,41 @@ def read(path):
     for key in sim:
         if key not in known:
             raise SceneError(f"{path}: [simulation] unknown key {key!r}; known: {known}")
+    scene = data.get("scene", {})
+    if not isinstance(scene, dict):
+        raise SceneError(f"{path}: [scene] must be a table")
+    for key, value in scene.items():
+        if key != "name":
+            raise SceneError(f"{path}: [scene] unknown key {key!r}; known: ['name']")
+        if not isinstance(value, str):
+            raise SceneError(f"{path}: [scene] name must be a string, got {value!r}")
     blocks = data.get("block", [])
     if not isinstance(blocks, list) or not blocks:
         raise SceneError(f"{path}: needs at least one [[block]] table")
     block_keys = _parameters(Simulation.add_block)
     for k, block in enumerate(blocks):
+        if not isinstance(block, dict):
+            raise SceneError(f"{path}: [[block]] #{k + 1} must be a table, got {block!r}")
         for key in block:
             if key not in block_keys:
                 raise SceneError(f"{path}: [[block]] #{k + 1} unknown key {key!r}; known: {block_keys}")
         for key in ("lo", "hi"):
             if key not in block:
                 raise SceneError(f"{path}: [[block]] #{k + 1} needs {key!r}")
+            corner = block[key]
+            if not (isinstance(corner, list) and corner
+                    and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in corner)):
+                raise SceneError(f"{path}: [[block]] #{k + 1} {key} must be a list of numbers, got {corner!r}")
     from systems import EFFECTS
     effects = data.get("effects", {})
+    if not isinstance(effects, dict):
+        raise SceneError(f"{path}: [effects] must be a table of [effects.<name>] tables")
     for name, tables in effects.items():
         if name not in EFFECTS:
             raise SceneError(f"{path}: unknown effect [effects.{name}]; known: {sorted(EFFECTS)}")
         if isinstance(tables, dict):
             tables = [tables]
-        if not all(isinstance(t, dict) for t in tables):
+        if not isinstance(tables, list) or not all(isinstance(t, dict) for t in tables):
             raise SceneError(f"{path}: [effects.{name}] must be a table (or [[effects.{name}]] tables)")
         keys = [p for p in inspect.signature(EFFECTS[name].attach).parameters if p != "sim"]
         for params in tables:
@@ -112,14 +128,20 @@ def load(path, **overrides):
     options.update(overrides)
     if particles is not None:
         options["spacing"] = _spacing_for(particles, data["block"], options, path)
-    options.setdefault("viscosity", "viscosity" in data.get("effects", {}))
+    effects = data.get("effects", {})
+    options.setdefault("viscosity", "viscosity" in effects)
+    if "viscosity" in effects:            # attached by Simulation itself, with its solver
+        if isinstance(effects["viscosity"], list):
+            raise SceneError(f"{path}: [effects.viscosity] can be given once")
+        if "solver" in effects["viscosity"]:
+            options.setdefault("viscosity_solver", effects["viscosity"]["solver"])
     sim = _build(path, "[simulation]", lambda: Simulation(**options))
     for k, block in enumerate(data["block"]):
         _build(path, f"[[block]] #{k + 1}", lambda: sim.add_block(**block))
-    for name, tables in data.get("effects", {}).items():
+    for name, tables in effects.items():
+        if name == "viscosity":
+            continue
         for params in [tables] if isinstance(tables, dict) else tables:
-            if name == "viscosity" and not params:
-                continue                  # attached by Simulation(viscosity=True)
             _build(path, f"[effects.{name}]", lambda: sim.add_effect(name, **params))
     sim.scene_name = data.get("scene", {}).get("name", path.stem)
     return sim

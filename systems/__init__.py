@@ -5,9 +5,9 @@ Adding a system or an effect is one file in this folder plus its module name in 
 Each system is an ``esper.Processor`` with a ``name`` and the tuple of components it
 ``requires``; it runs only over entities that have them all, and the schedule skips it
 entirely when no entity does. Where it runs: the core systems are named in
-``engine.schedule.SUBSTEP``; an effect's system says ``stage = SOURCES`` (adds or removes
-particles, start of the substep) or ``stage = FORCES`` (a non-pressure force) and is slotted
-there automatically. A system that is an effect also says ``effect = "<name>"`` and has an
+``engine.schedule.SUBSTEP``; an effect's system says ``stage = SOURCES`` (adds, removes or
+moves things, start of the substep), ``FORCES`` (a non-pressure force) or ``CONSTRAINTS``
+(keeps particles out of places, right after the drift) and is slotted there automatically. A system that is an effect also says ``effect = "<name>"`` and has an
 ``attach(sim, **params)`` that puts its components on the body
 (``Simulation.add_effect(name, **params)``, a scene file's ``[effects.<name>]`` table).
 """

@@ -2,8 +2,9 @@
 
 An ``Emitter`` on a fluid body lays rows of particles across its mouth — ``width`` wide (2D:
 a segment, 3D: a square), perpendicular to ``direction`` — one row each time the previous one
-has moved a particle spacing, all at ``speed`` along ``direction``; so it delivers
-speed·width/spacing^dim particles per second (``rate``). ``on`` switches it. Rows go into the
+has moved a particle spacing, all at ``speed`` along ``direction``; so it delivers about
+speed·width^(dim−1)/spacing^dim particles per second (``rate``; exactly speed/spacing rows of
+round(width/spacing)^(dim−1) particles). ``on`` switches it. Rows go into the
 body's free capacity (engine.particles), grown by doubling when full: no esper cache is
 invalidated and no kernel recompiles. Runs at the start of a substep, before the neighbour grid.
 """
@@ -65,9 +66,10 @@ class Emit(esper.Processor):
         if not np.linalg.norm(d) > 0:
             raise ValueError("emitter direction must not be zero")
         width = 4 * sim.spacing if width is None else checks.number("width", width, positive=True)
+        if not isinstance(on, bool):
+            raise TypeError(f"on must be True or False, got {on!r}")
         emitter = Emitter(pos, d / np.linalg.norm(d), checks.number("speed", speed, positive=True),
-                          width, float(sim.masses[0]) if sim.count else sim.particle_mass,
-                          bool(on))
+                          width, float(sim.masses[0]) if sim.count else sim.particle_mass, on)
         sim.plan_height(float(pos[1] - lo[1]) + width)
         sim.attach(emitter)
         return emitter

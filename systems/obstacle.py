@@ -2,12 +2,15 @@
 the ``obstacle`` effect.
 
 Each obstacle is two things. Its boundary particles: the sites of the fluid's rest lattice
-inside it, to the kernel's depth h, joined to the walls' (engine.simulation.add_boundary), so
+inside it, to the kernel's depth h, joined to the walls' (Simulation.add_boundary), so
 density, pressure and every solver treat it exactly as they treat the walls (Akinci et al.
-2012). And a constraint, ``ObstacleCollision``, run after the walls' collision every substep:
-a particle found inside (signed distance < 0) is put back on the surface and loses its inward
-normal velocity. A particle moves at most λh per substep (the CFL), so an obstacle at least h
-thick cannot be tunnelled through: no leaks at any speed the CFL allows (tested with a jet).
+2012). And a constraint, ``ObstacleCollision``, run right after Integrate's drift (before the
+walls' collision) every substep: a particle found inside (signed distance < 0) is put back
+where it entered and loses its inward normal velocity. Obstacles thinner than h are refused,
+and faces lying on the domain's walls are moved a kernel radius into them (no gap along a
+wall). A particle moves about λh per substep (the CFL on the previous substep's top speed),
+so an obstacle at least h thick is not tunnelled through: a 15 m/s jet against one leaked
+nothing (tests/test_effects.py). A circle touching a wall is not extended.
 Fluid inside an obstacle when it is added is removed. Kinematic obstacles move on a script
 (amplitude · sin(2πt/period)); ``ObstacleMotion`` moves them and their boundary particles at
 the start of each substep, and the push-out works relative to their velocity. The solvers
@@ -40,17 +43,19 @@ class Obstacles:
     # scripted motion: offset(t) = amplitude · sin(2π t / period); velocity is its rate now
     amplitude: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     period: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    start: np.ndarray = field(default_factory=lambda: np.zeros(0))   # its t = 0 on the clock
     offset: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     velocity: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     time: float = 0.0
 
-    def add(self, kind, params=(), vertices=(), amplitude=(0.0, 0.0, 0.0), period=1.0):
+    def add(self, kind, params=(), vertices=(), amplitude=(0.0, 0.0, 0.0), period=1.0, start=0.0):
         p = np.zeros(7)
         p[:len(params)] = params
         a = np.zeros(3)
         a[:len(amplitude)] = amplitude
         self.amplitude = np.vstack([self.amplitude, a])
         self.period = np.append(self.period, period)
+        self.start = np.append(self.start, start)
         self.offset = np.vstack([self.offset, np.zeros(3)])
         self.velocity = np.vstack([self.velocity, np.zeros(3)])
         verts = np.asarray(vertices, np.float64).reshape(-1, 2)
@@ -75,8 +80,9 @@ class ObstacleCollision(esper.Processor):
         kinematic: it moves by amplitude·sin(2πt/period) — a paddle, a wave maker."""
         checks.choice("shape", shape, ("circle", "box", "polygon"))
         dim = sim.dim
-        moving = amplitude is not None
         amplitude = np.zeros(dim) if amplitude is None else checks.vector("amplitude", amplitude, dim)
+        moving = bool(np.any(amplitude != 0.0))
+        d_lo, d_hi = sim.domain
         period = checks.number("period", period, positive=True)
         if shape == "circle":
             c = checks.vector("centre", centre, dim)
@@ -89,7 +95,6 @@ class ObstacleCollision(esper.Processor):
             # a box standing on a wall reaches a kernel radius into it: otherwise a particle
             # the wall's collision puts back on the floor could sit on the box's bottom face,
             # "outside" it, and slide underneath (measured: a leak under a floor-to-ceiling wall)
-            d_lo, d_hi = sim.domain
             if not moving:
                 lo = np.where(lo <= d_lo + 1e-9, d_lo - sim.h, lo)
                 hi = np.where(hi >= d_hi - 1e-9, d_hi + sim.h, hi)
@@ -99,19 +104,33 @@ class ObstacleCollision(esper.Processor):
             if dim != 2:
                 raise ValueError("polygon obstacles are 2D only")
             verts = checks.rows("points", points, 2)
+            keep = np.any(verts != np.roll(verts, 1, axis=0), axis=1)   # repeats, a closing point
+            verts = verts[keep] if keep.any() else verts[:1]
             if len(verts) < 3:
-                raise ValueError("a polygon obstacle needs at least 3 points")
+                raise ValueError("a polygon obstacle needs at least 3 distinct points")
+            x, y = verts[:, 0], verts[:, 1]
+            if abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))) < 1e-12:
+                raise ValueError("a polygon obstacle must enclose an area")
+            if not moving:      # vertices on a wall reach into it, as a box's faces do
+                verts = verts.copy()
+                for d in range(2):
+                    verts[:, d] = np.where(verts[:, d] <= d_lo[d] + 1e-9, d_lo[d] - sim.h, verts[:, d])
+                    verts[:, d] = np.where(verts[:, d] >= d_hi[d] - 1e-9, d_hi[d] + sim.h, verts[:, d])
             kind, params = POLYGON, []
-        obstacles = sim.components_of(Obstacles) or sim.attach(Obstacles())
-        obstacles.add(kind, params, verts, amplitude, period)
         one = Obstacles()
         one.add(kind, params, verts)
         s, h = sim.spacing, sim.h
-        lo_d, hi_d = sim.domain
-        axes = [lo_d[d] + (np.arange(int((hi_d[d] - lo_d[d]) / s + 1e-9)) + 0.5) * s for d in range(dim)]
+        axes = [d_lo[d] + (np.arange(int((d_hi[d] - d_lo[d]) / s + 1e-9)) + 0.5) * s for d in range(dim)]
         sites = np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")], axis=1)
         depth = np.empty(len(sites))
         signed_distances(sites, len(sites), one.kinds, one.params, one.first, one.last, one.vertices, depth)
+        if not depth.min() <= -0.5 * h + 0.5 * s:
+            # thinner than the kernel radius h: the solvers would hardly feel it and a particle
+            # could cross it within one substep (measured: a 0.06 m wall let a jet through)
+            raise ValueError(f"obstacle {shape} is thinner than the kernel radius h = {h:g} m "
+                             "inside the domain")
+        obstacles = sim.components_of(Obstacles) or sim.attach(Obstacles())
+        obstacles.add(kind, params, verts, amplitude, period, start=obstacles.time)
         sim.add_boundary(sites[(depth <= 0.0) & (depth >= -h)], owner=len(obstacles.kinds) - 1)
         sim.remove_particles(lambda x: _inside(x, one))
         return obstacles
@@ -138,10 +157,11 @@ class ObstacleMotion(esper.Processor):
             dim = boundary.position.shape[1]
             for k in moving:
                 w = 2.0 * np.pi / obs.period[k]
-                new = obs.amplitude[k] * np.sin(w * obs.time)
+                t = obs.time - obs.start[k]
+                new = obs.amplitude[k] * np.sin(w * t)
                 shift = new - obs.offset[k]
                 obs.offset[k] = new
-                obs.velocity[k] = obs.amplitude[k] * w * np.cos(w * obs.time)
+                obs.velocity[k] = obs.amplitude[k] * w * np.cos(w * t)
                 if obs.kinds[k] == CIRCLE:
                     obs.params[k, :3] += shift
                 elif obs.kinds[k] == BOX:

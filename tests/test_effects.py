@@ -121,6 +121,14 @@ BAD = [
     (BASE + "\n[effects.drain]\nlo = [0.5, 0.5]\nhi = [0.1, 0.1]\n", "[effects.drain]: drain hi"),
     (BASE + "\n[effects.emitter]\nposition = [5.0, 5.0]\n", "[effects.emitter]: emitter position"),
     ("[simulation\n", "not valid TOML"),
+    ("block = [1]\n" + BASE.replace("[[block]]\nlo = [0.0, 0.0]\nhi = [0.5, 0.5]\n", ""), "[[block]] #1 must be a table"),
+    ("effects = 3\n" + BASE, "[effects] must be a table"),
+    (BASE.replace("[[block]]", "[scene]\nname = 1\n\n[[block]]"), "[scene] name must be a string"),
+    (BASE.replace("[[block]]", "[scene]\ntitle = 'x'\n\n[[block]]"), "[scene] unknown key 'title'"),
+    (BASE.replace("lo = [0.0, 0.0]", 'lo = "ab"'), "[[block]] #1 lo must be a list of numbers"),
+    (BASE + "\n[effects.emitter]\nposition = [0.5, 0.8]\non = 'no'\n", "on must be True or False"),
+    (BASE + "\n[effects.obstacle]\nshape = 'polygon'\npoints = [[0.6, 0.6], [0.6, 0.6], [0.61, 0.61]]\n", "3 distinct points"),
+    (BASE + "\n[effects.obstacle]\nshape = 'circle'\ncentre = [0.7, 0.7]\nradius = 0.02\n", "thinner than the kernel radius"),
 ]
 
 
@@ -132,14 +140,20 @@ def test_bad_scene_files_name_the_file_table_and_key(tmp_path, text, message):
     assert str(path) in str(error.value) and message in str(error.value)
 
 
+@pytest.mark.parametrize("shape", ["box", "polygon"])
 @pytest.mark.parametrize("solver", ["wcsph", "dfsph", "pbf"])
-def test_no_leak_through_an_obstacle_wall_from_a_fast_jet(solver):
+def test_no_leak_through_an_obstacle_wall_from_a_fast_jet(solver, shape):
     """A wall one kernel radius thick spans the tank floor to ceiling; a 15 m/s jet and a dam
     break hit it; no particle ever gets inside it or past it."""
     sim = Simulation(dim=2, domain=(2.0, 1.0), spacing=0.05, solver=solver)
     sim.add_block((0.0, 0.0), (0.5, 0.8))
     wall = dict(lo=(1.2, 0.0), hi=(1.2 + sim.h, 1.0))
-    obstacles = sim.add_effect("obstacle", shape="box", **wall)
+    if shape == "box":
+        obstacles = sim.add_effect("obstacle", shape="box", **wall)
+    else:       # the same wall as an outline whose corners lie on the floor and the ceiling
+        x0, x1 = wall["lo"][0], wall["hi"][0]
+        obstacles = sim.add_effect("obstacle", shape="polygon",
+                                   points=[(x0, 0.0), (x1, 0.0), (x1, 1.0), (x0, 1.0)])
     sim.add_effect("emitter", position=(0.3, 0.9), direction=(1.0, -0.2), speed=15.0, width=0.1)
     from systems.obstacle import signed_distances
     for _ in range(90):
@@ -173,7 +187,10 @@ def test_bad_obstacles_are_refused():
     for params, message in [(dict(shape="blob"), "shape"),
                             (dict(shape="circle", centre=(0.5, 0.5), radius=-1.0), "radius"),
                             (dict(shape="box", lo=(0.5, 0.5), hi=(0.4, 0.9)), "hi"),
-                            (dict(shape="polygon", points=[(0, 0), (1, 1)]), "3 points")]:
+                            (dict(shape="polygon", points=[(0, 0), (1, 1)]), "3 distinct points"),
+                            (dict(shape="polygon", points=[(0.2, 0.2), (0.4, 0.4), (0.6, 0.6)]), "area"),
+                            (dict(shape="polygon", points=[(0.5, 0.0), (0.53, 0.0), (0.53, 1.0),
+                                                           (0.5, 1.0)]), "thinner")]:
         with pytest.raises((ValueError, TypeError), match=message):
             sim.add_effect("obstacle", **params)
 
@@ -195,3 +212,16 @@ def test_a_moving_paddle_makes_waves_and_lets_nobody_inside():
         moved = max(moved, abs(obstacles.offset[0, 0]))
     assert moved > 0.19                               # the paddle swung its 0.2 m
     assert highest > calm + 0.05                      # a wave ran down the tank
+
+
+def test_a_moving_obstacle_added_later_starts_from_its_own_rest_position():
+    sim = Simulation(dim=2, domain=(2.0, 1.0), spacing=0.05, solver="pbf")
+    sim.add_block((0.0, 0.0), (2.0, 0.3))
+    first = sim.add_effect("obstacle", shape="circle", centre=(0.5, 0.6), radius=0.1,
+                           amplitude=(0.2, 0.0), period=1.0)
+    for _ in range(50):
+        sim.step(1 / 60)
+    sim.add_effect("obstacle", shape="circle", centre=(1.5, 0.6), radius=0.1,
+                   amplitude=(0.2, 0.0), period=1.0)
+    sim.step(1 / 60)
+    assert abs(first.offset[1, 0]) < 0.2 * 2 * np.pi / 60 * 1.01     # one frame of motion
