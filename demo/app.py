@@ -195,7 +195,9 @@ class DemoApp:
         pygame.draw.rect(screen, WALLS, tank.inflate(4, 4), 2)
         self.renderer.draw(screen, self.sim.positions, self.sim.velocities, self.camera,
                            self.sim.spacing, container=tank)
+        self.screen.set_clip(tank)          # obstacles on a wall reach into it (obstacle.py)
         self.draw_obstacles()
+        self.screen.set_clip(None)
         stirrer = self.sim.stirrer
         if stirrer is not None:
             centre = self.camera.to_screen([stirrer.position])[0]
