@@ -125,6 +125,9 @@ class StepControl:
     min_dt: float = 0.0
     max_speed: float = 0.0
     max_acceleration: float = 0.0      # largest |a + g| of the last substep (Integrate)
+    # the fastest an effect puts particles in (an emitter's jet): counted in the CFL from the
+    # start, so the substep in which a jet first appears is already short enough
+    source_speed: float = 0.0
     # explicit viscosity's stability limit 0.125 h² ρ0 / μ (inf without explicit viscosity)
     viscous_dt: float = float("inf")
     # speed the scene can reach without a solver's sound speed: √(2 g H) of a fall from the

@@ -174,7 +174,8 @@ def substep_limit(bodies) -> float:
     for ent, (_, kernel, control, _) in bodies:
         limit = min(limit, control.max_dt, control.viscous_dt)
         eos = esper.try_component(ent, WCSPH)
-        signal = (eos.sound_speed if eos is not None else control.signal_speed) + control.max_speed
+        signal = ((eos.sound_speed if eos is not None else control.signal_speed)
+                  + max(control.max_speed, control.source_speed))
         if signal > 0.0:
             limit = min(limit, control.cfl * kernel.h / signal)
         gravity = esper.try_component(ent, Gravity)

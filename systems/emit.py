@@ -14,7 +14,7 @@ import esper
 import numpy as np
 
 from engine import checks, particles
-from engine.components import Fluid, Kernel
+from engine.components import Fluid, Kernel, StepControl
 from engine.schedule import SOURCES
 
 
@@ -71,6 +71,8 @@ class Emit(esper.Processor):
         emitter = Emitter(pos, d / np.linalg.norm(d), checks.number("speed", speed, positive=True),
                           width, float(sim.masses[0]) if sim.count else sim.particle_mass, on)
         sim.plan_height(float(pos[1] - lo[1]) + width)
+        control = sim.component(StepControl)
+        control.source_speed = max(control.source_speed, emitter.speed)
         sim.attach(emitter)
         return emitter
 
