@@ -34,8 +34,13 @@ ratio. The attraction's bulk virial presses the interior to ~6σ/h (measured 215
 N/m, h = 2 cm, where the Laplace pressure is σ/R = 100 Pa), and a packing of SPH particles
 under that pressure resists shear like a jammed solid whose elastic and yield stresses dwarf
 the capillary ones (σ/R). Every cohesion model tried shares this (Akinci et al. 2013's cohesion
-is stiffer still); models that act only at the surface stay liquid but, with the 8 (2D) to 26
-(3D) neighbours of h = 2 × spacing, their surfaces were noisy and shed particles.
+is stiffer still, and a pair force with zero bulk virial, φ + 2.32 (1 − q), was 4× stiffer
+again: 0.12 × Lamb's period); models that act only at the surface stay liquid but, with the 8
+(2D) to 26 (3D) neighbours of h = 2 × spacing, their surfaces were noisy and shed particles.
+Among those, the capillary stress σ|∇c|(I − n̂n̂) (Lafaurie et al. 1994) in SPH's symmetric
+and difference forms (Hu & Adams 2006) pulled the surface layer into pairs within 5 frames
+(tensile instability); with Monaghan 2000's artificial stress the drop kept its layer for
+0.1 s and still fell apart within 3 s.
 
 Walls: fluid–wall pairs feel no cohesion (boundary neighbours are not used): walls are neither
 wetting nor sticky (no contact-angle model).
