@@ -188,6 +188,29 @@ def spiky_gradient(pos, i, other, j, h, c_grad):
     return s * dx, s * dy, s * dz
 
 
+# Pieces of the systems' pair loops, shared by their one- and several-material kernels. Inlined,
+# they compile to the loops written out, as long as each call keeps the operations in the order
+# they were written (with fastmath, merely computing a pair's weight before its gradient
+# instead of after it was measured to change PBF's result in the last bit).
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def density_w_between(pos, i, other, j, code, h, h2):
+    """``density_w`` of the separation xᵢ − xⱼ (un-normalised; h2 = h²)."""
+    _, _, _, r2 = separation(pos, i, other, j)
+    return density_w(code, r2, h, h2)
+
+
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def add_weighted(w, gx, gy, gz, ax, ay, az):
+    """(ax, ay, az) + w (gx, gy, gz): one pair's term of a gradient sum."""
+    return ax + w * gx, ay + w * gy, az + w * gz
+
+
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def squared_norm(x, y, z, dim):
+    """x² + y² (+ z² in 3D), summed in that order."""
+    return x * x + y * y + (z * z if dim == 3 else 0.0)
+
+
 @numba.njit(cache=True)
 def fixed_order_mean(values, n):
     """Mean of values[:n] summed in row order: a reduction that steers a solver must not

@@ -20,7 +20,7 @@ import esper
 import numba
 
 from engine import components as c
-from engine.kernels import FASTMATH, density_w, separation
+from engine.kernels import FASTMATH, density_w_between
 
 
 class Density(esper.Processor):
@@ -46,6 +46,16 @@ class Density(esper.Processor):
                                        rho.data)
 
 
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def wall_density(pos, i, b_pos, b_volume, b_index, b_count, code, h, h2):
+    """Σ_b V_b W(rᵢ_b) (un-normalised): the walls' share of ρᵢ per unit of rest density."""
+    wall = 0.0
+    for k in range(b_count[i]):
+        b = b_index[i, k]
+        wall += b_volume[b] * density_w_between(pos, i, b_pos, b, code, h, h2)
+    return wall
+
+
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
 def compute_density(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, code, h,
                     c_density, rest_density, rho):
@@ -54,13 +64,8 @@ def compute_density(pos, mass, n, index, count, b_pos, b_volume, b_index, b_coun
         fluid = 0.0
         for k in range(count[i]):
             j = index[i, k]
-            _, _, _, r2 = separation(pos, i, pos, j)
-            fluid += mass[j] * density_w(code, r2, h, h2)
-        wall = 0.0
-        for k in range(b_count[i]):
-            b = b_index[i, k]
-            _, _, _, r2 = separation(pos, i, b_pos, b)
-            wall += b_volume[b] * density_w(code, r2, h, h2)
+            fluid += mass[j] * density_w_between(pos, i, pos, j, code, h, h2)
+        wall = wall_density(pos, i, b_pos, b_volume, b_index, b_count, code, h, h2)
         rho[i] = c_density * (fluid + rest_density * wall)
 
 
@@ -74,11 +79,6 @@ def compute_density_phases(pos, mass, n, index, count, b_pos, b_volume, b_index,
         number = 0.0
         for k in range(count[i]):
             j = index[i, k]
-            _, _, _, r2 = separation(pos, i, pos, j)
-            number += density_w(code, r2, h, h2)
-        wall = 0.0
-        for k in range(b_count[i]):
-            b = b_index[i, k]
-            _, _, _, r2 = separation(pos, i, b_pos, b)
-            wall += b_volume[b] * density_w(code, r2, h, h2)
+            number += density_w_between(pos, i, pos, j, code, h, h2)
+        wall = wall_density(pos, i, b_pos, b_volume, b_index, b_count, code, h, h2)
         rho[i] = c_density * (mass[i] * number + rest_density[phase[i]] * wall)
