@@ -69,6 +69,68 @@ def state_equation(rho, rest_density, sound_speed, gamma):
     return max(p, 0.0)
 
 
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def pair_constants(h, alpha, sound_speed):
+    """(0.01 h_s², the coincidence radius, −2 α c h_s) for Monaghan's
+    Πᵢⱼ = −α c h_s (vᵢⱼ·xᵢⱼ) / ((r² + 0.01 h_s²) ρ̄ᵢⱼ), applied when approaching (ρ̄ the mean;
+    his h_s is half the support)."""
+    h_smooth = 0.5 * h
+    eps2 = 0.01 * h_smooth * h_smooth
+    r_min = COINCIDENT * h
+    return eps2, r_min, -2.0 * alpha * sound_speed * h_smooth
+
+
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def pair_separation(pos, i, j, r_min):
+    """xᵢ − xⱼ and r² of a fluid pair i ≠ j; coincident particles are pushed apart, oppositely
+    for the two of a pair (``coincident_direction``), as if r_min apart."""
+    dx, dy, dz, r2 = separation(pos, i, pos, j)
+    if r2 < r_min * r_min:
+        ux, uy, uz = coincident_direction(i, j, pos.shape[1])
+        dx = ux * r_min
+        dy = uy * r_min
+        dz = uz * r_min
+        r2 = r_min * r_min
+    return dx, dy, dz, r2
+
+
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def approach(vel, i, j, dx, dy, dz, alpha):
+    """vᵢⱼ·xᵢⱼ where artificial viscosity is on (α > 0), else 0."""
+    vr = 0.0
+    if alpha > 0.0:
+        vr = (vel[i, 0] - vel[j, 0]) * dx + (vel[i, 1] - vel[j, 1]) * dy
+        if vel.shape[1] == 3:
+            vr += (vel[i, 2] - vel[j, 2]) * dz
+    return vr
+
+
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def wall_gradient(pos, i, b_pos, b_volume, b_index, b_count, h, c_grad, r_min):
+    """Σ_b V_b ∇W(xᵢ_b), r clamped at r_min: the walls' share of ∇ρᵢ per unit of rest density."""
+    bx = 0.0
+    by = 0.0
+    bz = 0.0
+    for k in range(b_count[i]):
+        b = b_index[i, k]
+        dx, dy, dz, r2 = separation(pos, i, b_pos, b)
+        r = max(math.sqrt(r2), r_min)
+        g = b_volume[b] * spiky_grad_factor(r, h, c_grad)
+        bx += g * dx
+        by += g * dy
+        bz += g * dz
+    return bx, by, bz
+
+
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def add_acceleration(acc, i, ax, ay, az, wall, bx, by, bz):
+    """aᵢ += (ax, ay, az) + wall · (bx, by, bz)."""
+    acc[i, 0] += ax + wall * bx
+    acc[i, 1] += ay + wall * by
+    if acc.shape[1] == 3:
+        acc[i, 2] += az + wall * bz
+
+
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
 def wcsph_pressure_force(pos, vel, mass, rho, n, index, count, b_pos, b_volume, b_index,
                          b_count, h, c_grad, rest_density, sound_speed, gamma, alpha,
@@ -77,12 +139,7 @@ def wcsph_pressure_force(pos, vel, mass, rho, n, index, count, b_pos, b_volume, 
         p = state_equation(rho[i], rest_density, sound_speed, gamma)
         pressure[i] = p
         term[i] = p / (rho[i] * rho[i])
-    three_d = pos.shape[1] == 3
-    h_smooth = 0.5 * h                       # Monaghan's h is half the support
-    eps2 = 0.01 * h_smooth * h_smooth
-    r_min = COINCIDENT * h
-    # Monaghan: Πᵢⱼ = −α c h_s (vᵢⱼ·xᵢⱼ) / ((r² + 0.01 h_s²) ρ̄ᵢⱼ) when approaching, ρ̄ the mean
-    av = -2.0 * alpha * sound_speed * h_smooth
+    eps2, r_min, av = pair_constants(h, alpha, sound_speed)
     for i in numba.prange(n):
         p_over_rho2 = term[i]
         ax = 0.0
@@ -92,43 +149,18 @@ def wcsph_pressure_force(pos, vel, mass, rho, n, index, count, b_pos, b_volume, 
             j = index[i, k]
             if j == i:
                 continue
-            dx, dy, dz, r2 = separation(pos, i, pos, j)
-            if r2 < r_min * r_min:
-                # coincident particles: push apart, oppositely for the two of a pair
-                ux, uy, uz = coincident_direction(i, j, pos.shape[1])
-                dx = ux * r_min
-                dy = uy * r_min
-                dz = uz * r_min
-                r2 = r_min * r_min
-            r = math.sqrt(r2)
-            g = spiky_grad_factor(r, h, c_grad)
+            dx, dy, dz, r2 = pair_separation(pos, i, j, r_min)
+            g = spiky_grad_factor(math.sqrt(r2), h, c_grad)
             s = p_over_rho2 + term[j]
-            if alpha > 0.0:
-                vr = (vel[i, 0] - vel[j, 0]) * dx + (vel[i, 1] - vel[j, 1]) * dy
-                if three_d:
-                    vr += (vel[i, 2] - vel[j, 2]) * dz
-                if vr < 0.0:
-                    s += av * vr / ((r2 + eps2) * (rho[i] + rho[j]))
+            vr = approach(vel, i, j, dx, dy, dz, alpha)
+            if vr < 0.0:
+                s += av * vr / ((r2 + eps2) * (rho[i] + rho[j]))
             f = -mass[j] * s * g
             ax += f * dx
             ay += f * dy
             az += f * dz
-        bx = 0.0
-        by = 0.0
-        bz = 0.0
-        for k in range(b_count[i]):
-            b = b_index[i, k]
-            dx, dy, dz, r2 = separation(pos, i, b_pos, b)
-            r = max(math.sqrt(r2), r_min)
-            g = b_volume[b] * spiky_grad_factor(r, h, c_grad)
-            bx += g * dx
-            by += g * dy
-            bz += g * dz
-        wall = -rest_density * p_over_rho2
-        acc[i, 0] += ax + wall * bx
-        acc[i, 1] += ay + wall * by
-        if three_d:
-            acc[i, 2] += az + wall * bz
+        bx, by, bz = wall_gradient(pos, i, b_pos, b_volume, b_index, b_count, h, c_grad, r_min)
+        add_acceleration(acc, i, ax, ay, az, -rest_density * p_over_rho2, bx, by, bz)
 
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
@@ -142,11 +174,7 @@ def wcsph_pressure_force_phases(pos, vel, mass, rho, n, index, count, b_pos, b_v
         pressure[i] = p
         volume = mass[i] / rho[i]
         term[i] = p * volume * volume
-    three_d = pos.shape[1] == 3
-    h_smooth = 0.5 * h
-    eps2 = 0.01 * h_smooth * h_smooth
-    r_min = COINCIDENT * h
-    av = -2.0 * alpha * sound_speed * h_smooth
+    eps2, r_min, av = pair_constants(h, alpha, sound_speed)
     for i in numba.prange(n):
         t_i = term[i]
         inv_m = 1.0 / mass[i]
@@ -157,39 +185,16 @@ def wcsph_pressure_force_phases(pos, vel, mass, rho, n, index, count, b_pos, b_v
             j = index[i, k]
             if j == i:
                 continue
-            dx, dy, dz, r2 = separation(pos, i, pos, j)
-            if r2 < r_min * r_min:
-                ux, uy, uz = coincident_direction(i, j, pos.shape[1])
-                dx = ux * r_min
-                dy = uy * r_min
-                dz = uz * r_min
-                r2 = r_min * r_min
-            r = math.sqrt(r2)
-            g = spiky_grad_factor(r, h, c_grad)
+            dx, dy, dz, r2 = pair_separation(pos, i, j, r_min)
+            g = spiky_grad_factor(math.sqrt(r2), h, c_grad)
             s = (t_i + term[j]) * inv_m
-            if alpha > 0.0:
-                vr = (vel[i, 0] - vel[j, 0]) * dx + (vel[i, 1] - vel[j, 1]) * dy
-                if three_d:
-                    vr += (vel[i, 2] - vel[j, 2]) * dz
-                if vr < 0.0:
-                    s += mass[j] * av * vr / ((r2 + eps2) * (rho[i] + rho[j]))
+            vr = approach(vel, i, j, dx, dy, dz, alpha)
+            if vr < 0.0:
+                s += mass[j] * av * vr / ((r2 + eps2) * (rho[i] + rho[j]))
             f = -s * g
             ax += f * dx
             ay += f * dy
             az += f * dz
-        bx = 0.0
-        by = 0.0
-        bz = 0.0
-        for k in range(b_count[i]):
-            b = b_index[i, k]
-            dx, dy, dz, r2 = separation(pos, i, b_pos, b)
-            r = max(math.sqrt(r2), r_min)
-            g = b_volume[b] * spiky_grad_factor(r, h, c_grad)
-            bx += g * dx
-            by += g * dy
-            bz += g * dz
+        bx, by, bz = wall_gradient(pos, i, b_pos, b_volume, b_index, b_count, h, c_grad, r_min)
         wall = -rest_density[phase[i]] * pressure[i] / (rho[i] * rho[i])
-        acc[i, 0] += ax + wall * bx
-        acc[i, 1] += ay + wall * by
-        if three_d:
-            acc[i, 2] += az + wall * bz
+        add_acceleration(acc, i, ax, ay, az, wall, bx, by, bz)
