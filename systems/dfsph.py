@@ -40,7 +40,8 @@ from engine import checks
 from engine.components import (Acceleration, BoundaryNeighbours, BoundaryParticles, Density,
                                Fluid, FluidNeighbours, Gravity, Kernel, Mass, Material,
                                ParticleArray, Phase, Position, Pressure, StepControl, Velocity)
-from engine.kernels import FASTMATH, fixed_order_mean, spiky_gradient
+from engine.kernels import (FASTMATH, add_weighted, fixed_order_mean, spiky_gradient,
+                            squared_norm)
 from systems.integrate import predict_velocity
 
 
@@ -160,6 +161,56 @@ def _phases(ent):
     return None if phase is None else (phase.data, phase.rest_density)
 
 
+# The one- and several-material kernels below share their loops' pieces (inline, so each
+# compiles to the operations written out, in the same order).
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def add_wall_gradients(pos, i, b_pos, b_volume, b_index, b_count, h, c_grad, density, scale,
+                       ax, ay, az):
+    """(ax, ay, az) + Σ_b density·V_b·scale ∇Wᵢ_b, the product taken in that order (the walls
+    count as fluid of ``density``; 1.0 and 1.0 sum V_b ∇W alone)."""
+    for k in range(b_count[i]):
+        b = b_index[i, k]
+        gx, gy, gz = spiky_gradient(pos, i, b_pos, b, h, c_grad)
+        ax, ay, az = add_weighted(density * b_volume[b] * scale, gx, gy, gz, ax, ay, az)
+    return ax, ay, az
+
+
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def pair_divergence(pos, vel, i, j, h, c_grad):
+    """(vᵢ − vⱼ)·∇Wᵢⱼ."""
+    gx, gy, gz = spiky_gradient(pos, i, pos, j, h, c_grad)
+    dv = (vel[i, 0] - vel[j, 0]) * gx + (vel[i, 1] - vel[j, 1]) * gy
+    if pos.shape[1] == 3:
+        dv += (vel[i, 2] - vel[j, 2]) * gz
+    return dv
+
+
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def add_wall_divergence(pos, vel, i, b_pos, b_volume, b_index, b_count, h, c_grad, density,
+                        div):
+    """div + Σ_b density·V_b vᵢ·∇Wᵢ_b (walls at rest; 1.0 sums V_b vᵢ·∇W alone)."""
+    for k in range(b_count[i]):
+        b = b_index[i, k]
+        gx, gy, gz = spiky_gradient(pos, i, b_pos, b, h, c_grad)
+        dv = vel[i, 0] * gx + vel[i, 1] * gy
+        if pos.shape[1] == 3:
+            dv += vel[i, 2] * gz
+        div += density * b_volume[b] * dv
+    return div
+
+
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def store_source(i, rho_i, div, rest, rate, dt, density_mode, factor, kappa, error):
+    """The error (density: ρ* − ρ0; divergence: Dρ/Dt · dt), clamped to [0, rate·dt], in units
+    of ``rest``, and the κ that removes it."""
+    if density_mode == 1:
+        e = min(max(rho_i + dt * div - rest, 0.0), rate * dt)   # ρ* − ρ0
+    else:
+        e = min(max(div, 0.0), rate) * dt                        # Dρ/Dt · dt
+    kappa[i] = e / (dt * dt) * factor[i]
+    error[i] = e / rest
+
+
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
 def compute_factors(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad,
                     rest_density, rho, factor):
@@ -176,14 +227,9 @@ def compute_factors(pos, mass, n, index, count, b_pos, b_volume, b_index, b_coun
             sy += mass[j] * gy
             sz += mass[j] * gz
             squares += mass[j] * mass[j] * (gx * gx + gy * gy + gz * gz)
-        for k in range(b_count[i]):
-            b = b_index[i, k]
-            gx, gy, gz = spiky_gradient(pos, i, b_pos, b, h, c_grad)
-            w = rest_density * b_volume[b]
-            sx += w * gx
-            sy += w * gy
-            sz += w * gz
-        denominator = sx * sx + sy * sy + (sz * sz if dim == 3 else 0.0) + squares
+        sx, sy, sz = add_wall_gradients(pos, i, b_pos, b_volume, b_index, b_count, h, c_grad,
+                                        rest_density, 1.0, sx, sy, sz)
+        denominator = squared_norm(sx, sy, sz, dim) + squares
         factor[i] = rho[i] / denominator if denominator > 1e-9 else 0.0
 
 
@@ -195,29 +241,15 @@ def _source(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_
     ``max_rate``·dt, ρ0 c/(h · max iterations), so that all iterations of a step together
     correct no faster than sound at StepControl.correction_speed (the warm start is not
     capped): a tiny step cannot "fix" a large compression at once (measured: 6000 m/s)."""
-    dim = pos.shape[1]
     for i in numba.prange(n):
         div = 0.0
         for k in range(count[i]):
             j = index[i, k]
-            gx, gy, gz = spiky_gradient(pos, i, pos, j, h, c_grad)
-            dv = (vel[i, 0] - vel[j, 0]) * gx + (vel[i, 1] - vel[j, 1]) * gy
-            if dim == 3:
-                dv += (vel[i, 2] - vel[j, 2]) * gz
-            div += mass[j] * dv
-        for k in range(b_count[i]):
-            b = b_index[i, k]
-            gx, gy, gz = spiky_gradient(pos, i, b_pos, b, h, c_grad)
-            dv = vel[i, 0] * gx + vel[i, 1] * gy
-            if dim == 3:
-                dv += vel[i, 2] * gz
-            div += rest_density * b_volume[b] * dv
-        if density_mode == 1:
-            e = min(max(rho[i] + dt * div - rest_density, 0.0), max_rate * dt)   # ρ* − ρ0
-        else:
-            e = min(max(div, 0.0), max_rate) * dt                                 # Dρ/Dt · dt
-        kappa[i] = e / (dt * dt) * factor[i]
-        error[i] = e / rest_density
+            div += mass[j] * pair_divergence(pos, vel, i, j, h, c_grad)
+        div = add_wall_divergence(pos, vel, i, b_pos, b_volume, b_index, b_count, h, c_grad,
+                                  rest_density, div)
+        store_source(i, rho[i], div, rest_density, max_rate, dt, density_mode, factor, kappa,
+                     error)
 
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
@@ -234,17 +266,9 @@ def _correct(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c
         for k in range(count[i]):
             j = index[i, k]
             gx, gy, gz = spiky_gradient(pos, i, pos, j, h, c_grad)
-            w = mass[j] * (ki + kappa[j] / rho[j])
-            ax += w * gx
-            ay += w * gy
-            az += w * gz
-        for k in range(b_count[i]):
-            b = b_index[i, k]
-            gx, gy, gz = spiky_gradient(pos, i, b_pos, b, h, c_grad)
-            w = rest_density * b_volume[b] * ki
-            ax += w * gx
-            ay += w * gy
-            az += w * gz
+            ax, ay, az = add_weighted(mass[j] * (ki + kappa[j] / rho[j]), gx, gy, gz, ax, ay, az)
+        ax, ay, az = add_wall_gradients(pos, i, b_pos, b_volume, b_index, b_count, h, c_grad,
+                                        rest_density, ki, ax, ay, az)
         vel[i, 0] -= dt * ax
         vel[i, 1] -= dt * ay
         if dim == 3:
@@ -269,20 +293,13 @@ def compute_factors_phases(pos, mass, n, index, count, b_pos, b_volume, b_index,
             sy += gy
             sz += gz
             squares += (gx * gx + gy * gy + gz * gz) / mass[j]
-        bx = 0.0
-        by = 0.0
-        bz = 0.0
-        for k in range(b_count[i]):
-            b = b_index[i, k]
-            gx, gy, gz = spiky_gradient(pos, i, b_pos, b, h, c_grad)
-            bx += b_volume[b] * gx
-            by += b_volume[b] * gy
-            bz += b_volume[b] * gz
+        bx, by, bz = add_wall_gradients(pos, i, b_pos, b_volume, b_index, b_count, h, c_grad,
+                                        1.0, 1.0, 0.0, 0.0, 0.0)
         r0 = rest_density[phase[i]]
         sx = m * sx + r0 * bx
         sy = m * sy + r0 * by
         sz = m * sz + r0 * bz
-        denominator = sx * sx + sy * sy + (sz * sz if dim == 3 else 0.0) + m * m * m * squares
+        denominator = squared_norm(sx, sy, sz, dim) + m * m * m * squares
         factor[i] = rho[i] / denominator if denominator > 1e-9 else 0.0
 
 
@@ -292,33 +309,15 @@ def _source_phases(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count
                    error):
     """``_source`` of a body of several materials: ρ0ᵢ per particle, Dρᵢ/Dt with mᵢ, and
     ``max_rate`` per unit of rest density."""
-    dim = pos.shape[1]
     for i in numba.prange(n):
         div = 0.0
         for k in range(count[i]):
-            j = index[i, k]
-            gx, gy, gz = spiky_gradient(pos, i, pos, j, h, c_grad)
-            dv = (vel[i, 0] - vel[j, 0]) * gx + (vel[i, 1] - vel[j, 1]) * gy
-            if dim == 3:
-                dv += (vel[i, 2] - vel[j, 2]) * gz
-            div += dv
-        wall = 0.0
-        for k in range(b_count[i]):
-            b = b_index[i, k]
-            gx, gy, gz = spiky_gradient(pos, i, b_pos, b, h, c_grad)
-            dv = vel[i, 0] * gx + vel[i, 1] * gy
-            if dim == 3:
-                dv += vel[i, 2] * gz
-            wall += b_volume[b] * dv
+            div += pair_divergence(pos, vel, i, index[i, k], h, c_grad)
+        wall = add_wall_divergence(pos, vel, i, b_pos, b_volume, b_index, b_count, h, c_grad,
+                                   1.0, 0.0)
         r0 = rest_density[phase[i]]
-        div = mass[i] * div + r0 * wall
-        rate = max_rate * r0
-        if density_mode == 1:
-            e = min(max(rho[i] + dt * div - r0, 0.0), rate * dt)
-        else:
-            e = min(max(div, 0.0), rate) * dt
-        kappa[i] = e / (dt * dt) * factor[i]
-        error[i] = e / r0
+        store_source(i, rho[i], mass[i] * div + r0 * wall, r0, max_rate * r0, dt, density_mode,
+                     factor, kappa, error)
 
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
@@ -337,18 +336,9 @@ def _correct_phases(pos, mass, n, index, count, b_pos, b_volume, b_index, b_coun
             j = index[i, k]
             gx, gy, gz = spiky_gradient(pos, i, pos, j, h, c_grad)
             w = t_i + kappa[j] * mass[j] * mass[j] / rho[j]
-            ax += w * gx
-            ay += w * gy
-            az += w * gz
-        bx = 0.0
-        by = 0.0
-        bz = 0.0
-        for k in range(b_count[i]):
-            b = b_index[i, k]
-            gx, gy, gz = spiky_gradient(pos, i, b_pos, b, h, c_grad)
-            bx += b_volume[b] * gx
-            by += b_volume[b] * gy
-            bz += b_volume[b] * gz
+            ax, ay, az = add_weighted(w, gx, gy, gz, ax, ay, az)
+        bx, by, bz = add_wall_gradients(pos, i, b_pos, b_volume, b_index, b_count, h, c_grad,
+                                        1.0, 1.0, 0.0, 0.0, 0.0)
         wall = rest_density[phase[i]] * kappa[i] / rho[i]
         inv_m = 1.0 / m
         vel[i, 0] -= dt * (inv_m * ax + wall * bx)
