@@ -53,7 +53,8 @@ from engine.components import (Acceleration, BoundaryNeighbours, BoundaryParticl
                                Material, Phase, Position, Pressure, StepControl, Velocity)
 from engine.grid import gather_rows, scatter_rows, sort_by_cell
 from systems.neighbour_grid import fill_lists
-from engine.kernels import FASTMATH, fixed_order_mean, density_w, separation, spiky_gradient
+from engine.kernels import (FASTMATH, add_weighted, density_w, density_w_between,
+                            fixed_order_mean, spiky_gradient, squared_norm)
 from engine.lattice import lattice_sites, lattice_kernel_sum
 
 
@@ -209,6 +210,53 @@ def predict_positions(pos, vel, acc, gravity, n, dt, lo, hi, x_star, x_start):
             x_start[i, d] = x
 
 
+# The one- and several-material kernels below share their loops' pieces (inline, so each
+# compiles to the operations written out, in the same order).
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def add_wall_terms(x, i, b_pos, b_volume, b_index, b_count, h, h2, code, c_grad, gx, gy, gz):
+    """The walls' Σ_b V_b W (un-normalised) and (gx, gy, gz) + Σ_b V_b ∇Wᵢ_b."""
+    wall = 0.0
+    for k in range(b_count[i]):
+        b = b_index[i, k]
+        wall += b_volume[b] * density_w_between(x, i, b_pos, b, code, h, h2)
+        ux, uy, uz = spiky_gradient(x, i, b_pos, b, h, c_grad)
+        gx, gy, gz = add_weighted(b_volume[b], ux, uy, uz, gx, gy, gz)
+    return wall, gx, gy, gz
+
+
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def store_lambda(i, c, grad2, eps, lam, lam_sum, first):
+    """λᵢ = −Cᵢ / (Σ|∇C|² + ε), and its running sum over the iterations."""
+    lam[i] = -c / (grad2 + eps)
+    lam_sum[i] = lam[i] if first else lam_sum[i] + lam[i]
+
+
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def tensile_term(x, i, j, code, h, h2, w_dq, tensile_k):
+    """s_corr = −k (W(rᵢⱼ)/W(Δq))⁴ (without the 1/D0, folded into ``tensile_k``)."""
+    ratio = density_w_between(x, i, x, j, code, h, h2) / w_dq
+    return -tensile_k * ratio * ratio * ratio * ratio
+
+
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def add_wall_corrections(x, i, b_pos, b_volume, b_index, b_count, h, c_grad, lam_i, ax, ay, az):
+    """(ax, ay, az) + Σ_b V_b λᵢ ∇Wᵢ_b."""
+    for k in range(b_count[i]):
+        b = b_index[i, k]
+        ux, uy, uz = spiky_gradient(x, i, b_pos, b, h, c_grad)
+        ax, ay, az = add_weighted(b_volume[b] * lam_i, ux, uy, uz, ax, ay, az)
+    return ax, ay, az
+
+
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def land_on(x_star, x_start, acc, n, dt):
+    """aᵢ += (x*ᵢ − x_startᵢ)/dt²: Integrate then lands on the corrected x*."""
+    dim = x_star.shape[1]
+    for i in numba.prange(n):
+        for d in range(dim):
+            acc[i, d] += (x_star[i, d] - x_start[i, d]) / (dt * dt)
+
+
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
 def constraint_lambdas(x, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, code,
                        c_density, c_grad, rest_density, eps, lam, lam_sum, rho_star, first):
@@ -225,29 +273,19 @@ def constraint_lambdas(x, mass, n, index, count, b_pos, b_volume, b_index, b_cou
         squares = 0.0
         for k in range(count[i]):
             j = index[i, k]
-            _, _, _, r2 = separation(x, i, x, j)
-            rho += mass[j] * density_w(code, r2, h, h2)
+            rho += mass[j] * density_w_between(x, i, x, j, code, h, h2)
             ux, uy, uz = spiky_gradient(x, i, x, j, h, c_grad)
             w = mass[j] * inv_rho0
             gx += w * ux
             gy += w * uy
             gz += w * uz
             squares += w * w * (ux * ux + uy * uy + uz * uz)
-        wall = 0.0
-        for k in range(b_count[i]):
-            b = b_index[i, k]
-            _, _, _, r2 = separation(x, i, b_pos, b)
-            wall += b_volume[b] * density_w(code, r2, h, h2)
-            ux, uy, uz = spiky_gradient(x, i, b_pos, b, h, c_grad)
-            gx += b_volume[b] * ux
-            gy += b_volume[b] * uy
-            gz += b_volume[b] * uz
+        wall, gx, gy, gz = add_wall_terms(x, i, b_pos, b_volume, b_index, b_count, h, h2,
+                                          code, c_grad, gx, gy, gz)
         rho = c_density * (rho + rest_density * wall)
         rho_star[i] = rho
         c = max(rho * inv_rho0 - 1.0, 0.0)
-        grad2 = gx * gx + gy * gy + (gz * gz if dim == 3 else 0.0) + squares
-        lam[i] = -c / (grad2 + eps)
-        lam_sum[i] = lam[i] if first else lam_sum[i] + lam[i]
+        store_lambda(i, c, squared_norm(gx, gy, gz, dim) + squares, eps, lam, lam_sum, first)
 
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
@@ -264,21 +302,12 @@ def apply_corrections(x, mass, n, index, count, b_pos, b_volume, b_index, b_coun
         az = 0.0
         for k in range(count[i]):
             j = index[i, k]
-            _, _, _, r2 = separation(x, i, x, j)
-            ratio = density_w(code, r2, h, h2) / w_dq
-            s_corr = -tensile_k * ratio * ratio * ratio * ratio
+            s_corr = tensile_term(x, i, j, code, h, h2, w_dq, tensile_k)
             ux, uy, uz = spiky_gradient(x, i, x, j, h, c_grad)
             w = mass[j] * inv_rho0 * (lam[i] + lam[j] + s_corr)
-            ax += w * ux
-            ay += w * uy
-            az += w * uz
-        for k in range(b_count[i]):
-            b = b_index[i, k]
-            ux, uy, uz = spiky_gradient(x, i, b_pos, b, h, c_grad)
-            w = b_volume[b] * lam[i]
-            ax += w * ux
-            ay += w * uy
-            az += w * uz
+            ax, ay, az = add_weighted(w, ux, uy, uz, ax, ay, az)
+        ax, ay, az = add_wall_corrections(x, i, b_pos, b_volume, b_index, b_count, h, c_grad,
+                                          lam[i], ax, ay, az)
         move(x, i, ax, ay, az, limit2, lo, hi, out)
 
 
@@ -300,10 +329,7 @@ def _finish(x_star, x_start, lam_sum, rho_star, order, acc, rest_density, n, dt,
             error):
     """λ and ρ* are in sorted order (row k belongs to particle order[k]): gathered back by
     scatter so every row is written once."""
-    dim = x_star.shape[1]
-    for i in numba.prange(n):
-        for d in range(dim):
-            acc[i, d] += (x_star[i, d] - x_start[i, d]) / (dt * dt)
+    land_on(x_star, x_start, acc, n, dt)
     for k in numba.prange(n):
         i = order[k]
         r = rho_star[k]
@@ -329,10 +355,7 @@ def finish(x_star, x_start, lam_sum, rho_star, order, acc, rest_density, n, dt, 
 def _finish_phases(x_star, x_start, lam_sum, rho_star, order, acc, rest_body, phase,
                    rest_density, n, dt, pressure, error):
     """``_finish`` with each particle's own ρ0ᵢ (``phase`` in sorted order, like λ and ρ*)."""
-    dim = x_star.shape[1]
-    for i in numba.prange(n):
-        for d in range(dim):
-            acc[i, d] += (x_star[i, d] - x_start[i, d]) / (dt * dt)
+    land_on(x_star, x_start, acc, n, dt)
     for k in numba.prange(n):
         i = order[k]
         r = rho_star[k]
@@ -359,35 +382,22 @@ def constraint_lambdas_phases(x, mass, n, index, count, b_pos, b_volume, b_index
         squares = 0.0
         for k in range(count[i]):
             j = index[i, k]
-            _, _, _, r2 = separation(x, i, x, j)
-            number += density_w(code, r2, h, h2)
+            number += density_w_between(x, i, x, j, code, h, h2)
             ux, uy, uz = spiky_gradient(x, i, x, j, h, c_grad)
             gx += ux
             gy += uy
             gz += uz
             squares += rest_body / rest_density[phase[j]] * (ux * ux + uy * uy + uz * uz)
-        wall = 0.0
-        bx = 0.0
-        by = 0.0
-        bz = 0.0
-        for k in range(b_count[i]):
-            b = b_index[i, k]
-            _, _, _, r2 = separation(x, i, b_pos, b)
-            wall += b_volume[b] * density_w(code, r2, h, h2)
-            ux, uy, uz = spiky_gradient(x, i, b_pos, b, h, c_grad)
-            bx += b_volume[b] * ux
-            by += b_volume[b] * uy
-            bz += b_volume[b] * uz
+        wall, bx, by, bz = add_wall_terms(x, i, b_pos, b_volume, b_index, b_count, h, h2,
+                                          code, c_grad, 0.0, 0.0, 0.0)
         rho = c_density * (mass[i] * number + r0 * wall)
         rho_star[i] = rho
         c = max(rho / r0 - 1.0, 0.0)
         gx = volume * gx + bx
         gy = volume * gy + by
         gz = volume * gz + bz
-        grad2 = (rest_body / r0 * (gx * gx + gy * gy + (gz * gz if dim == 3 else 0.0))
-                 + volume * volume * squares)
-        lam[i] = -c / (grad2 + eps)
-        lam_sum[i] = lam[i] if first else lam_sum[i] + lam[i]
+        grad2 = rest_body / r0 * squared_norm(gx, gy, gz, dim) + volume * volume * squares
+        store_lambda(i, c, grad2, eps, lam, lam_sum, first)
 
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
@@ -406,21 +416,12 @@ def apply_corrections_phases(x, mass, n, index, count, b_pos, b_volume, b_index,
         az = 0.0
         for k in range(count[i]):
             j = index[i, k]
-            _, _, _, r2 = separation(x, i, x, j)
-            ratio = density_w(code, r2, h, h2) / w_dq
-            s_corr = -tensile_k * ratio * ratio * ratio * ratio
+            s_corr = tensile_term(x, i, j, code, h, h2, w_dq, tensile_k)
             ux, uy, uz = spiky_gradient(x, i, x, j, h, c_grad)
             v_j = mass[j] / rest_density[phase[j]]
             w = lam[i] * v_i + lam[j] * v_j + s_corr * 0.5 * (v_i + v_j)
-            ax += w * ux
-            ay += w * uy
-            az += w * uz
-        for k in range(b_count[i]):
-            b = b_index[i, k]
-            ux, uy, uz = spiky_gradient(x, i, b_pos, b, h, c_grad)
-            w = b_volume[b] * lam[i]
-            ax += w * ux
-            ay += w * uy
-            az += w * uz
+            ax, ay, az = add_weighted(w, ux, uy, uz, ax, ay, az)
+        ax, ay, az = add_wall_corrections(x, i, b_pos, b_volume, b_index, b_count, h, c_grad,
+                                          lam[i], ax, ay, az)
         weight = rest_body / r0
         move(x, i, weight * ax, weight * ay, weight * az, limit2, lo, hi, out)
