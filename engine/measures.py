@@ -8,16 +8,17 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from .components import BoundaryNeighbours, BoundaryParticles, FluidNeighbours, Kernel
+from .components import BoundaryNeighbours, BoundaryParticles, FluidNeighbours, Kernel, Phase
 from .grid import gather_rows, grid_shape, sort_by_cell
 from .reference import KO_T, KO_Z, dam_break_time_scale
 
 
 def densities_now(sim):
     """ρ of every particle at its current position (row order of ``sim.positions``),
-    recomputed from scratch — ``sim.densities`` holds the values of the last substep's start.
-    Leaves the simulation untouched."""
-    from systems.density import compute_density
+    recomputed from scratch — ``sim.densities`` holds the values of the last substep's start —
+    by the Density system's own kernels: Σⱼ mⱼ W for a body of one material, the number density
+    mᵢ Σⱼ W of a body of several (systems/density.py). Leaves the simulation untouched."""
+    from systems.density import compute_density, compute_density_phases
     from systems.neighbour_grid import fill_lists
     pos = sim.positions
     n = len(pos)
@@ -42,9 +43,13 @@ def densities_now(sim):
     fill_lists(sorted_pos, n, sorted_pos, start, grid, h2, nbrs)
     fill_lists(sorted_pos, n, boundary.position, boundary.start, grid, h2, b_nbrs)
     rho = np.zeros(n)
-    compute_density(sorted_pos, mass, n, nbrs.index, nbrs.count, boundary.position,
-                    boundary.volume, b_nbrs.index, b_nbrs.count, kernel.density_code,
-                    kernel.h, kernel.density_constant, sim.rest_density, rho)
+    args = (sorted_pos, mass, n, nbrs.index, nbrs.count, boundary.position, boundary.volume,
+            b_nbrs.index, b_nbrs.count, kernel.density_code, kernel.h, kernel.density_constant)
+    phase = sim.components_of(Phase)
+    if phase is None:
+        compute_density(*args, sim.rest_density, rho)
+    else:
+        compute_density_phases(*args, sim.material_ids[order], phase.rest_density, rho)
     out = np.empty(n)
     out[order] = rho
     return out

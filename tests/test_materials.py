@@ -18,6 +18,7 @@ import systems.viscosity_implicit
 from engine import Simulation, materials, scenes
 from engine.components import Acceleration, Phase, StepControl, Viscosity
 from engine.materials import MATERIALS, FluidMaterial
+from engine.measures import densities_now
 from engine.scene_file import SceneError, load
 from systems.viscosity_implicit import ImplicitViscosity
 
@@ -82,6 +83,17 @@ def test_a_box_half_honey_half_water_is_at_each_ones_rest_density(dim):
     sim.tick("density")
     np.testing.assert_allclose(sim.densities, sim.rest_densities, rtol=1e-12)
     assert set(np.unique(sim.rest_densities)) == {1000.0, 1420.0}
+
+
+def test_densities_now_measures_what_the_density_system_computes(rng):
+    """measures.densities_now takes the number density too: right after the Density system has
+    run it gives back sim.densities, at the walls and across the interface (Σ mⱼ W, which it
+    took before, was up to 6 % off in a third of the rows)."""
+    for sim in (two_layers("dfsph"), jittered(rng, 2, 0.05)):
+        sim.tick("neighbour_grid")
+        sim.tick("density")
+        assert sim.components_of(Phase) is not None
+        np.testing.assert_allclose(densities_now(sim), sim.densities, rtol=1e-12)
 
 
 def test_explicit_viscosity_steps_for_the_most_viscous_pair():
