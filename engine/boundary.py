@@ -52,9 +52,9 @@ def resort(boundary, grid):
     """Sort the boundary particles (positions, volumes, owners) by cell again, after some
     were added or moved."""
     pos = boundary.position
-    order = np.zeros(len(pos), np.int64)
+    order = np.zeros(len(pos), grid.order.dtype)
     sort_by_cell(pos, len(pos), grid.origin, grid.inv_cell, grid.dims, boundary.start,
-                 np.zeros_like(grid.fill), np.zeros(len(pos), np.int64), order)
+                 np.zeros_like(grid.fill), np.zeros(len(pos), grid.order.dtype), order)
     boundary.position = np.ascontiguousarray(pos[order])
     boundary.volume = boundary.volume[order].copy()
     boundary.owner = boundary.owner[order].copy()

@@ -203,10 +203,10 @@ class CellGrid:
     origin: np.ndarray           # (3,) world position of cell (0,0,0)
     inv_cell: float
     dims: np.ndarray             # (3,) int64 cells per axis (nz = 1 in 2D)
-    start: np.ndarray            # (cells+1,) int64
-    fill: np.ndarray             # (cells,) int64 scratch for the counting sort
-    scratch_cell: np.ndarray     # (capacity,) int64 scratch: each row's cell
-    order: np.ndarray            # (capacity,) int64: sorted row k came from row order[k]
+    start: np.ndarray            # (cells+1,) int32 (engine.grid.INDEX)
+    fill: np.ndarray             # (cells,) int32 scratch for the counting sort
+    scratch_cell: np.ndarray     # (capacity,) int32 scratch: each row's cell
+    order: np.ndarray            # (capacity,) int32: sorted row k came from row order[k]
     spares: dict = field(default_factory=dict)   # (dtype, row shape) -> scratch array
 
 
@@ -220,10 +220,16 @@ class NeighbourList:
 
 class FluidNeighbours(NeighbourList):
     """Fluid particles within h of each fluid particle (itself included)."""
+    # spare columns a stride is given beyond the fullest list (+ a quarter): fluid lists swell
+    # where a stirrer compresses the water (13 → 19 in the pool), and each overflow is a rebuild
+    headroom = 4
 
 
 class BoundaryNeighbours(NeighbourList):
     """Boundary particles within h of each fluid particle."""
+    # walls do not move, so the fullest list barely changes (5 in the pool, whatever the
+    # stirring); only particles at a wall have any, so every spare column is wasted on the rest
+    headroom = 1
 
 
 @dataclass(eq=False)
@@ -234,7 +240,7 @@ class BoundaryParticles:
     particle's own (mirrored) pressure."""
     position: np.ndarray         # (M, dim)
     volume: np.ndarray           # (M,) m^dim
-    start: np.ndarray            # (cells+1,) int64
+    start: np.ndarray            # (cells+1,) int32, like CellGrid.start
     # (M,) int64: −1 for the walls, k for obstacle k (systems/obstacle.py moves its own)
     owner: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
 

@@ -12,6 +12,10 @@ import numpy as np
 
 from .kernels import separation
 
+# dtype of cell starts, sort scratch and sorted order: int32 halves 20 bytes a particle of
+# int64, and 2³¹ cells or particles is more than any box this engine can hold in memory
+INDEX = np.int32
+
 
 @numba.njit(inline="always", cache=True)
 def cell_coords(pos, i, origin, inv_cell, dims):
@@ -124,4 +128,8 @@ def grid_shape(lo, hi, h):
     d = lo.shape[0]
     origin[:d] = lo - h
     dims[:d] = np.ceil((hi - lo) / h).astype(np.int64) + 2
+    if int(np.prod(dims)) >= np.iinfo(INDEX).max:
+        raise ValueError(f"the box {lo.tolist()}–{hi.tolist()} m at smoothing radius h = {h} m "
+                         f"needs {int(np.prod(dims))} grid cells, more than {np.iinfo(INDEX).max}: "
+                         "use a smaller box or a larger spacing")
     return origin, dims

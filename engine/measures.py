@@ -9,7 +9,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from .components import BoundaryNeighbours, BoundaryParticles, FluidNeighbours, Kernel, Phase
-from .grid import gather_rows, grid_shape, sort_by_cell
+from .grid import INDEX, gather_rows, grid_shape, sort_by_cell
 from .reference import KO_T, KO_Z, dam_break_time_scale
 
 
@@ -29,10 +29,10 @@ def densities_now(sim):
     lo, hi = sim.domain
     origin, dims = grid_shape(lo, hi, sim.h)
     cells = int(np.prod(dims))
-    start = np.zeros(cells + 1, np.int64)
-    order = np.zeros(n, np.int64)
-    sort_by_cell(pos, n, origin, 1.0 / sim.h, dims, start, np.zeros(cells, np.int64),
-                 np.zeros(n, np.int64), order)
+    start = np.zeros(cells + 1, INDEX)
+    order = np.zeros(n, INDEX)
+    sort_by_cell(pos, n, origin, 1.0 / sim.h, dims, start, np.zeros(cells, INDEX),
+                 np.zeros(n, INDEX), order)
     sorted_pos = np.empty_like(pos)
     gather_rows(pos, order, n, sorted_pos)
     mass = sim.masses[order]

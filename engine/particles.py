@@ -28,8 +28,8 @@ def reserve(components, needed):
         grown[:cap] = comp.data[:cap]
         comp.data = grown
     for grid in _find(components, CellGrid):
-        grid.order = np.zeros(new_cap, np.int64)
-        grid.scratch_cell = np.zeros(new_cap, np.int64)
+        grid.order = np.zeros(new_cap, grid.order.dtype)
+        grid.scratch_cell = np.zeros(new_cap, grid.scratch_cell.dtype)
         grid.spares.clear()
     for nbrs in _find(components, NeighbourList):
         nbrs.index = np.zeros((new_cap, nbrs.index.shape[1]), np.int32)

@@ -17,7 +17,7 @@ from .lattice import lattice_kernel_sum, spiky_gradient_normalisation
 from .components import (WCSPH, Acceleration, BoundaryNeighbours, CellGrid, Density, Domain,
                          Fluid, FluidNeighbours, Gravity, Kernel, Mass, Material, ParticleId,
                          Phase, Position, Pressure, StepControl, Stirrer, Velocity, Walls)
-from .grid import build_neighbour_lists, grid_shape, sort_by_cell
+from .grid import INDEX, build_neighbour_lists, grid_shape, sort_by_cell
 from .kernels import DENSITY_KERNELS, constants, density_constant
 from .materials import material as resolve_material
 from .presets import PRESETS, SOLVER_DEFAULTS
@@ -171,9 +171,8 @@ class Simulation:
             acceleration=Acceleration(np.zeros((0, dim), f)))
         origin, dims = grid_shape(self._domain.lo, self._domain.hi, h)
         cells = int(np.prod(dims))
-        self._grid = CellGrid(origin, 1.0 / h, dims, np.zeros(cells + 1, np.int64),
-                              np.zeros(cells, np.int64), np.zeros(0, np.int64),
-                              np.zeros(0, np.int64))
+        self._grid = CellGrid(origin, 1.0 / h, dims, np.zeros(cells + 1, INDEX),
+                              np.zeros(cells, INDEX), np.zeros(0, INDEX), np.zeros(0, INDEX))
         # neighbours at rest, plus room for some compression (lists grow when they must)
         stride = int(1.2 * (math.pi * (h / spacing) ** 2 if dim == 2
                             else 4.0 / 3.0 * math.pi * (h / spacing) ** 3)) + 4
@@ -518,9 +517,9 @@ class Simulation:
         points = np.ascontiguousarray(points, np.float64)
         grid = self._grid
         start = np.zeros_like(grid.start)
-        order = np.zeros(len(others), np.int64)
+        order = np.zeros(len(others), INDEX)
         sort_by_cell(others, len(others), grid.origin, grid.inv_cell, grid.dims, start,
-                     np.zeros_like(grid.fill), np.zeros(len(others), np.int64), order)
+                     np.zeros_like(grid.fill), np.zeros(len(others), INDEX), order)
         others = np.ascontiguousarray(others[order])
         count = np.zeros(len(points), np.int32)
         build_neighbour_lists(points, len(points), others, start, grid.origin, grid.inv_cell,

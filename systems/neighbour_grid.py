@@ -47,10 +47,10 @@ def fill_lists(pos, n, other, other_start, grid, h2, nbrs):
     """Build nbrs for rows 0..n-1; on overflow grow the stride to fit and build again. A stride
     over 1.5 times what the lists need is narrowed, keeping every list: boundary lists start at
     the fluid stride though only particles at a wall have any, and lists are most of the memory
-    per particle."""
+    per particle. The stride is the fullest list plus a quarter plus the list type's headroom."""
     most = build_neighbour_lists(pos, n, other, other_start, grid.origin, grid.inv_cell,
                                  grid.dims, h2, nbrs.index, nbrs.count)
-    fit = int(most + most // 4 + 4)
+    fit = int(most + most // 4 + nbrs.headroom)
     if most > nbrs.index.shape[1]:
         nbrs.index = np.zeros((nbrs.index.shape[0], fit), np.int32)
         build_neighbour_lists(pos, n, other, other_start, grid.origin, grid.inv_cell,
