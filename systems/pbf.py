@@ -67,13 +67,13 @@ class PBF:
     iterations: int = 4
     relaxation: float = 1.0         # ε of eq. 11 in units of the rest lattice's D0
     tensile_k: float = 0.1
-    x_star: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
-    x_start: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     lam: np.ndarray = field(default_factory=lambda: np.zeros(0))
     lam_sum: np.ndarray = field(default_factory=lambda: np.zeros(0))
     rho_star: np.ndarray = field(default_factory=lambda: np.zeros(0))
     density_error_pct: float = 0.0
     stiffness_scale: float = 0.0    # D0, set on first use
+    # x* sorted by cell and the Jacobi iteration's other buffer; before the sort and after the
+    # solve the free one holds x* in particle order (no third position array: memory)
     sorted_x: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     moved_x: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     sorted_mass: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -99,10 +99,8 @@ class PBF:
         """Scratch for ``capacity`` rows, in the body's float type (no per-substep allocation).
         The counting sort's scratch is the body's CellGrid's: its grid is rebuilt at the next
         substep's start and read by nothing after this solver."""
-        if (self.lam.shape[0] < capacity or self.x_star.shape[1] != dim
-                or self.x_star.dtype != dtype):
-            self.x_star = np.zeros((capacity, dim), dtype)
-            self.x_start = np.zeros((capacity, dim), dtype)
+        if (self.lam.shape[0] < capacity or self.sorted_x.shape[1] != dim
+                or self.sorted_x.dtype != dtype):
             self.sorted_x = np.zeros((capacity, dim), dtype)
             self.moved_x = np.zeros((capacity, dim), dtype)
             self.lam = np.zeros(capacity, dtype)
@@ -134,15 +132,16 @@ class PBFConstraints(esper.Processor):
             s.fit(fluid.capacity, pos.data.shape[1], pos.data.dtype, phase is not None)
             n = fluid.count
             f = pos.data.dtype.type            # scalars in the body's float type
+            x_star = s.moved_x                 # x* in particle order, until the sort below
             predict_positions(pos.data, vel.data, acc.data, gravity.vector, n, f(dt), domain.lo,
-                              domain.hi, s.x_star, s.x_start)
+                              domain.hi, x_star)
             # neighbours of the predicted positions, on a copy sorted by cell, written into the
             # body's own lists: nothing after this solver in the substep reads those, and the
             # next substep's grid rebuilds them (one set of lists: they are most of the memory)
             order = grid.order
-            sort_by_cell(s.x_star, n, grid.origin, grid.inv_cell, grid.dims, grid.start,
+            sort_by_cell(x_star, n, grid.origin, grid.inv_cell, grid.dims, grid.start,
                          grid.fill, grid.scratch_cell, order)
-            gather_rows(s.x_star, order, n, s.sorted_x)
+            gather_rows(x_star, order, n, s.sorted_x)
             gather_rows(mass.data, order, n, s.sorted_mass)
             if phase is not None:
                 gather_rows(phase.data, order, n, s.sorted_phase)
@@ -181,8 +180,10 @@ class PBFConstraints(esper.Processor):
                 t3 = time.perf_counter()
                 s.record("pbf: density + constraint gradients", "force", t2 - t1, n)
                 s.record("pbf: position corrections", "force", t3 - t2, n)
-            scatter_rows(x, order, n, s.x_star)
-            s.density_error_pct = finish(s.x_star, s.x_start, s.lam_sum, s.rho_star, order,
+            x_star = moved                     # the free buffer: corrected x* in particle order
+            scatter_rows(x, order, n, x_star)
+            prediction = (pos.data, vel.data, gravity.vector, f(dt), domain.lo, domain.hi)
+            s.density_error_pct = finish(x_star, prediction, s.lam_sum, s.rho_star, order,
                                          acc.data, material.rest_density, n, dt, p.data, s.error,
                                          tables)
 
@@ -200,14 +201,20 @@ def rest_constraint_scale(kernel):
 
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
-def predict_positions(pos, vel, acc, gravity, n, dt, lo, hi, x_star, x_start):
+def predict_positions(pos, vel, acc, gravity, n, dt, lo, hi, x_star):
     dim = pos.shape[1]
     for i in numba.prange(n):
         for d in range(dim):
-            x = pos[i, d] + dt * (vel[i, d] + dt * (acc[i, d] + gravity[d]))
-            x = min(max(x, lo[d]), hi[d])
-            x_star[i, d] = x
-            x_start[i, d] = x
+            x_star[i, d] = predicted(pos, vel, acc[i, d], gravity, i, d, dt, lo, hi)
+
+
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def predicted(pos, vel, a, gravity, i, d, dt, lo, hi):
+    """xᵢ + dt (vᵢ + dt (aᵢ + g)) along axis d, kept in the box: the x* a substep starts
+    from. Computed again when landing (not stored: memory), the same operations, so the
+    same bits."""
+    x = pos[i, d] + dt * (vel[i, d] + dt * (a + gravity[d]))
+    return min(max(x, lo[d]), hi[d])
 
 
 # The one- and several-material kernels below share their loops' pieces (inline, so each
@@ -249,12 +256,17 @@ def add_wall_corrections(x, i, b_pos, b_volume, b_index, b_count, h, c_grad, lam
 
 
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
-def land_on(x_star, x_start, acc, n, dt):
-    """aᵢ += (x*ᵢ − x_startᵢ)/dt²: Integrate then lands on the corrected x*."""
+def land_on(x_star, prediction, acc, n, dt):
+    """aᵢ += (x*ᵢ − x_startᵢ)/dt²: Integrate then lands on the corrected x*. x_start, the
+    prediction the solve started from, is recomputed from (pos, vel, g, dt, lo, hi)."""
+    pos, vel, gravity, dt_predict, lo, hi = prediction
     dim = x_star.shape[1]
     for i in numba.prange(n):
         for d in range(dim):
-            acc[i, d] += (x_star[i, d] - x_start[i, d]) / (dt * dt)
+            a = acc[i, d]
+            # rounded to the body's float type, as predict_positions stored it
+            x_start = x_star.dtype.type(predicted(pos, vel, a, gravity, i, d, dt_predict, lo, hi))
+            acc[i, d] = a + (x_star[i, d] - x_start) / (dt * dt)
 
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
@@ -325,11 +337,11 @@ def move(x, i, ax, ay, az, limit2, lo, hi, out):
 
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
-def _finish(x_star, x_start, lam_sum, rho_star, order, acc, rest_density, n, dt, pressure,
+def _finish(x_star, prediction, lam_sum, rho_star, order, acc, rest_density, n, dt, pressure,
             error):
     """λ and ρ* are in sorted order (row k belongs to particle order[k]): gathered back by
     scatter so every row is written once."""
-    land_on(x_star, x_start, acc, n, dt)
+    land_on(x_star, prediction, acc, n, dt)
     for k in numba.prange(n):
         i = order[k]
         r = rho_star[k]
@@ -337,25 +349,25 @@ def _finish(x_star, x_start, lam_sum, rho_star, order, acc, rest_density, n, dt,
         error[k] = max(r / rest_density - 1.0, 0.0)
 
 
-def finish(x_star, x_start, lam_sum, rho_star, order, acc, rest_density, n, dt, pressure, error,
+def finish(x_star, prediction, lam_sum, rho_star, order, acc, rest_density, n, dt, pressure, error,
            tables=None):
     """Acceleration that lands Integrate on the corrected x*; returns the mean density error
     (%) of the last iteration's densities. ``tables``: (phase of each sorted row, rest
     density per material) of a body of several materials; ``error`` is scratch."""
     if tables is None:
-        _finish(x_star, x_start, lam_sum, rho_star, order, acc, rest_density, n, dt, pressure,
+        _finish(x_star, prediction, lam_sum, rho_star, order, acc, rest_density, n, dt, pressure,
                 error)
     else:
-        _finish_phases(x_star, x_start, lam_sum, rho_star, order, acc, rest_density, *tables, n,
+        _finish_phases(x_star, prediction, lam_sum, rho_star, order, acc, rest_density, *tables, n,
                        dt, pressure, error)
     return 100.0 * fixed_order_mean(error, n)
 
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
-def _finish_phases(x_star, x_start, lam_sum, rho_star, order, acc, rest_body, phase,
+def _finish_phases(x_star, prediction, lam_sum, rho_star, order, acc, rest_body, phase,
                    rest_density, n, dt, pressure, error):
     """``_finish`` with each particle's own ρ0ᵢ (``phase`` in sorted order, like λ and ρ*)."""
-    land_on(x_star, x_start, acc, n, dt)
+    land_on(x_star, prediction, acc, n, dt)
     for k in numba.prange(n):
         i = order[k]
         r = rho_star[k]
