@@ -76,3 +76,10 @@ def test_reorder_keeps_rows_together(rng):
     cells = np.floor(sim.positions / sim.h).astype(int) + 1
     keys = cells[:, 1] * 1000 + cells[:, 0]
     assert np.all(np.diff(keys) >= 0)
+
+
+def test_a_box_needing_more_grid_cells_than_int32_holds_is_refused_by_name():
+    """The grid's starts and sort order are int32 (engine.grid.INDEX): a box of more than
+    2³¹ cells gets a clear error, not an overflow in a kernel."""
+    with pytest.raises(ValueError, match="grid cells"):
+        Simulation(dim=3, domain=(100.0, 100.0, 100.0), spacing=0.005)
