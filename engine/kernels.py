@@ -35,6 +35,9 @@ density with the **spiky** kernel by default (``DENSITY_KERNELS["spiky"]``) and 
 poly6 density as an option (``"poly6"``) for comparison.
 
 The scalar functions are ``@njit(inline="always")`` so systems' loops compile them in place.
+Measured (pool, 20,000 particles): as plain ``@njit`` calls the first step compiles 10 %
+faster (12.4 s against 13.8 s, cold cache) but every frame takes 3.8 × as long (123 ms
+against 32 ms): numba calls them, LLVM does not inline them into the parallel loops.
 """
 import math
 from typing import NamedTuple
