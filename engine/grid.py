@@ -110,10 +110,14 @@ def build_neighbour_lists(pos, n, other, other_start, origin, inv_cell, dims, h2
                 row = (zz * ny + yy) * nx
                 for j in range(other_start[row + x_lo], other_start[row + x_hi + 1]):
                     _, _, _, r2 = separation(pos, i, other, j)
-                    if r2 < h2:
-                        if k < stride:
-                            index[i, k] = j
-                        k += 1
+                    # no branch on the distance: every candidate is written to the next free
+                    # slot and kept only if within h. Where the water is stirred that test's
+                    # outcome is random and a branch on it mispredicts: measured on the pool
+                    # of 10,000 after 1 s of stirring, 129 → 70 ns a particle (1 thread); on
+                    # still water, where the branch is predictable, 50 → 70
+                    if k < stride:          # predictable: false only in an overflowing list
+                        index[i, k] = j
+                    k += r2 < h2
         count[i] = min(k, stride)
         most = max(most, k)
     return most
