@@ -56,7 +56,8 @@ def densities_now(sim):
 
 
 def compression_pct(densities, rest_density):
-    """(mean, max) of max(ρ/ρ0 − 1, 0) in percent."""
+    """(mean, max) of max(ρ/ρ0 − 1, 0) in percent; ``rest_density`` a number or, for a body of
+    several materials, each particle's (``sim.rest_densities``)."""
     if len(densities) == 0:
         return 0.0, 0.0
     over = np.maximum(np.asarray(densities) / rest_density - 1.0, 0.0)
@@ -64,13 +65,14 @@ def compression_pct(densities, rest_density):
 
 
 def volume_change_pct(sim):
-    """Σ mᵢ/ρᵢ against the volume the same mass fills at rest density, in percent (mass
-    itself is conserved exactly: particles are never created or lost by the solvers)."""
+    """Σ mᵢ/ρᵢ against the volume the same mass fills at rest, Σ mᵢ/ρ0ᵢ (each particle's own
+    material's ρ0), in percent (mass itself is conserved exactly: particles are never created
+    or lost by the solvers)."""
     rho = densities_now(sim)
     if len(rho) == 0:
         return 0.0
     m = sim.masses
-    return 100.0 * (float(np.sum(m / rho)) / (float(np.sum(m)) / sim.rest_density) - 1.0)
+    return 100.0 * (float(np.sum(m / rho)) / float(np.sum(m / sim.rest_densities)) - 1.0)
 
 
 def kinetic_energy(sim):

@@ -18,6 +18,7 @@ import systems.viscosity_implicit
 from engine import Simulation, materials, scenes
 from engine.components import Acceleration, Phase, StepControl, Viscosity
 from engine.materials import MATERIALS, FluidMaterial
+from engine import measures
 from engine.measures import densities_now
 from engine.scene_file import SceneError, load
 from systems.viscosity_implicit import ImplicitViscosity
@@ -94,6 +95,17 @@ def test_densities_now_measures_what_the_density_system_computes(rng):
         sim.tick("density")
         assert sim.components_of(Phase) is not None
         np.testing.assert_allclose(densities_now(sim), sim.densities, rtol=1e-12)
+
+
+def test_volume_change_counts_each_material_at_its_own_rest_density():
+    """A tank half honey (ρ0 1420), half water, just laid at rest: its volume reads as laid
+    (1.2 %: the free surface's rows lack neighbours, as in a tank of water alone), against the
+    rest volume Σ mᵢ/ρ0ᵢ; with the water's ρ0 for every particle it read 16 %."""
+    sim = two_layers("dfsph")
+    water = two_layers("dfsph", lower=None)
+    assert measures.volume_change_pct(sim) == pytest.approx(measures.volume_change_pct(water), abs=0.5)
+    mean, _ = measures.compression_pct(densities_now(sim), sim.rest_densities)
+    assert mean < 1.0
 
 
 def test_explicit_viscosity_steps_for_the_most_viscous_pair():
