@@ -40,7 +40,8 @@ again: 0.12 × Lamb's period); models that act only at the surface stay liquid b
 Among those, the capillary stress σ|∇c|(I − n̂n̂) (Lafaurie et al. 1994) in SPH's symmetric
 and difference forms (Hu & Adams 2006) pulled the surface layer into pairs within 5 frames
 (tensile instability); with Monaghan 2000's artificial stress the drop kept its layer for
-0.1 s and still fell apart within 3 s.
+0.1 s and still fell apart within 3 s; CSF along the normal with a renormalised tangential
+curvature, clamped to |κ| ≤ 1/h, grew bumps and shed the lattice's tips within 0.1 s.
 
 Walls: fluid–wall pairs feel no cohesion (boundary neighbours are not used): walls are neither
 wetting nor sticky (no contact-angle model).
