@@ -5,8 +5,11 @@ This is the one neighbour search of Flot. Every other pass loops over the lists 
 
 Cells have the size of the kernel support h, so all neighbours of a particle lie in the 3×3
 (3×3×3) block around its cell; after sorting, the three cells of one grid row are one contiguous
-run of rows, so a particle scans 3 runs in 2D and 9 in 3D.
+run of rows, so a particle scans 3 runs in 2D and 9 in 3D. A wider radius (surface tension's
+lists reach 2h) scans as many cells further out as it needs, on the same grid.
 """
+import math
+
 import numba
 import numpy as np
 
@@ -91,22 +94,26 @@ def scatter_rows(src, order, n, dst):
 @numba.njit(parallel=True, cache=True)
 def build_neighbour_lists(pos, n, other, other_start, origin, inv_cell, dims, h2, index, count):
     """For each of the n rows of ``pos``, the rows j of ``other`` (sorted by cell, cells given by
-    ``other_start``) with |x_i − x_j|² < h², in cell order. Returns the largest count: when it
+    ``other_start``) with |x_i − x_j|² < h², in cell order. ``h2`` may exceed the cell size
+    squared: the scan then reaches ⌈h/cell⌉ cells each way. Returns the largest count: when it
     exceeds the stride of ``index`` the lists are truncated and the caller must grow and rerun."""
     stride = index.shape[1]
     nx = dims[0]
     ny = dims[1]
     three_d = pos.shape[1] == 3
+    # cells to scan each way: 1 when h is the cell size (the tolerance keeps rounding of
+    # √(h²)/h from asking for a second ring)
+    reach = max(int(math.ceil(math.sqrt(h2) * inv_cell - 1e-9)), 1)
     most = 0
     for i in numba.prange(n):
         ix, iy, iz = cell_coords(pos, i, origin, inv_cell, dims)
-        x_lo = max(ix - 1, 0)
-        x_hi = min(ix + 1, nx - 1)
-        z_lo = max(iz - 1, 0) if three_d else 0
-        z_hi = min(iz + 1, dims[2] - 1) if three_d else 0
+        x_lo = max(ix - reach, 0)
+        x_hi = min(ix + reach, nx - 1)
+        z_lo = max(iz - reach, 0) if three_d else 0
+        z_hi = min(iz + reach, dims[2] - 1) if three_d else 0
         k = 0
         for zz in range(z_lo, z_hi + 1):
-            for yy in range(max(iy - 1, 0), min(iy + 1, ny - 1) + 1):
+            for yy in range(max(iy - reach, 0), min(iy + reach, ny - 1) + 1):
                 row = (zz * ny + yy) * nx
                 for j in range(other_start[row + x_lo], other_start[row + x_hi + 1]):
                     _, _, _, r2 = separation(pos, i, other, j)

@@ -43,6 +43,20 @@ def test_grid_equals_brute_force(dim, case, rng):
     check_lists(sim)
 
 
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("reach", [1.5, 2.0, 2.5])
+def test_lists_wider_than_a_cell_equal_brute_force(dim, reach, rng):
+    """A radius of several cells (surface tension's lists reach 2h) scans far enough."""
+    from engine.components import CellGrid
+    from systems.neighbour_grid import fill_lists
+    box = np.array([1.0, 0.6, 0.4][:dim])
+    sim = sim_with(CASES["clustered"](rng, box, 400), dim, box)
+    grid, pos, n = sim.component(CellGrid), sim.positions, sim.count
+    wide = FluidNeighbours(np.zeros((n, 1), np.int32), np.zeros(n, np.int32))
+    fill_lists(np.ascontiguousarray(pos), n, pos, grid.start, grid, (reach * sim.h) ** 2, wide)
+    assert listed_pairs(wide, n) == brute_force_pairs(pos, pos, reach * sim.h)
+
+
 def test_pairs_at_exactly_h_are_decided_as_brute_force(rng):
     """A lattice whose spacing is h/2: many pairs sit at distance h, within an ulp."""
     spacing = 0.05
