@@ -1,60 +1,67 @@
-"""SurfaceTension: cohesion between fluid particles (the ``surface_tension`` effect), the
-pairwise-force SPH model of Tartakovsky & Panchenko 2016 ("Pairwise Force Smoothed Particle
-Hydrodynamics model for multiphase flow: surface tension and contact line dynamics", J.
-Comput. Phys. 305, 1119-1146; the force shape is Tartakovsky & Meakin 2005, Phys. Rev. E 72,
-026301).
+"""SurfaceTension: the continuum surface force (the ``surface_tension`` effect) of Brackbill,
+Kothe & Zemach 1992 ("A continuum method for modeling surface tension", J. Comput. Phys. 100,
+335-354) in SPH, the force per unit volume at a free surface
 
-Every pair of fluid particles closer than the kernel support h exchanges a central force
+    f = −σ κ n̂ δ,     δ = C |∇c|,  n̂ = −∇c/|∇c|,  κ = ∇ₛ·n̂
 
-    F_ij = κ m_i m_j φ(r_ij / h) r̂_ij,     φ(q) = cos(3π q / 2)   (0 ≤ q < 1, r̂_ij = x_ij/r_ij)
+with c = Σⱼ Vⱼ W(x − xⱼ) the fluid's colour (1 inside, falling to 0 across the surface), n̂ the
+outward normal and κ the curvature (1/R on a disc, 2/R on a sphere): a pressure jump σκ across
+the surface, nothing inside. Two passes over neighbour lists of their own, out to H = 2h (the
+spiky kernel at that support; lists within h gave normals and curvatures too noisy to use):
 
-repulsive for r < h/3 and attractive beyond, zero at r = h; so aᵢ += κ Σⱼ mⱼ φ r̂ᵢⱼ. The pair
-terms are equal and opposite and central: momentum and angular momentum are conserved, and the
-force is the gradient of a pair potential (it does no net work over a closed path).
+1. ∇cᵢ = V Σⱼ ∇ᵢW(xᵢ − xⱼ); a particle has a surface normal where |∇cᵢ| is over 0.3 of its
+   value at a flat surface: the first two layers (deeper inside, ∇c is lattice noise pointing
+   anywhere, ≤ 3 % of the surface's; letting the third layer in with its noisy normals made
+   the drop ring 15 % faster).
+2. κᵢ = (d − 1) Σⱼ wⱼ (n̂ⱼ − n̂ᵢ)·∇ᵢW / Σⱼ wⱼ (xⱼ − xᵢ)·(I − n̂ᵢn̂ᵢᵀ)∇ᵢW over the neighbours
+   that have a normal: the divergence along the surface, renormalised by the kernel's moment along
+   the surface only (renormalising by its full trace, as for a bulk divergence, doubles κ in
+   the thin band that has normals), clamped to |κ| ≤ (d − 1)/Δx: a particle whose neighbours
+   with normals all lie along its own normal has almost no moment along the surface, and its κ
+   was seen at 10⁵/m (a 49-particle blob landing, PBF: 68 m/s within a frame); a curvature radius
+   under one spacing is not resolved anyway. Then aᵢ += −σ C κᵢ wᵢ|∇cᵢ| n̂ᵢ V / mᵢ, with wᵢ the
+   particle's surface weight, ramping from 0 to 1 as |∇cᵢ| goes from 0.3 to 0.4 of a flat
+   surface's (``surface_weight``: nobody's force switches on at once).
 
-Calibration to σ (N/m), derived, not fitted. For a pair potential u(r) (F = −u') in a fluid
-of uniform number density n = ρ0/m, the work to split the fluid along a plane is 2σ per unit
-area (mean-field, pair distribution g = 1: the relation T&P 2016 use to tie their pair
-coefficient to σ). Integrating the pair energy of the two half-spaces and then by parts:
+Calibration, derived, not fitted: across a surface the force must integrate to σκ per unit
+area, ∫ δ dn = 1. The colour is summed over fluid particles only, so it falls from 1 to about ½
+at the last particle: the fluid side holds half of the jump, C = 2 (``DELTA_SCALE``; a flat
+square lattice's layers give Δx Σ|∇c| = 0.4925 in 2D, 0.4986 in 3D, tested). The curvature of
+band particles inside the surface, 1/(R − d), overshoots 1/R, but their circumference 2π(R − d)
+undershoots 2πR by as much, so the sum is σ/R·2πR: measured on lattice discs, Σ m a·r̂ = 0.976
+and 1.013 × 2πσ (spacing 1 cm and 5 mm, R = 0.1 m), on a lattice sphere 0.950 × 8πσR (tested).
 
-    2D:  σ = −n² ∫₀ʰ r² u dr = −(n²/3) ∫₀ʰ r³ F dr  = −(ρ0²/3) κ h⁴ I₃
-    3D:  σ = −(π/2) n² ∫₀ʰ r³ u dr = −(π/8) n² ∫₀ʰ r⁴ F dr = −(π/8) ρ0² κ h⁵ I₄
+What it reproduces (tests/test_surface_tension.py; README "Surface tension"): the 2D drop's
+mode-2 period at 0.93-0.98 of Lamb's, whatever R (0.05-0.2 m), σ (2.5-40 N/m), the spacing or
+the solver (PBF with its tensile correction off: PBF's s_corr is an attraction of its own, a
+second surface tension that makes the drop ring at 0.7 of Lamb's period); a square becomes a
+disc at constant area; the interior pressure is the Laplace σ/R only. Not exact: a relaxed
+drop's second layer has 0.29 of the first layer's |∇c| (0.40 on the lattice), under the ramp,
+so its static force is 0.84 × 2πσ, and its response to a mode-2 deformation is 1.3 × what
+that static force predicts; the two errors meet in the 2-7 % short period. A 3D drop rang at
+0.83 (R = 8 spacings) and 0.86 (R = 10) of Lamb's 2π√(ρR³/(8σ)).
 
-with I_k = ∫₀¹ q^k cos(3πq/2) dq: I₃ = 2(16 + 24π − 9π³)/(27π⁴) = −0.142703,
-I₄ = 2(144π² − 128 − 27π⁴)/(81π⁵) = −0.107862 (checked against quadrature in the tests). So κ
-= −3σ/(ρ0² h⁴ I₃) in 2D and −8σ/(π ρ0² h⁵ I₄) in 3D: σ and ρ0 fix it, nothing is tuned.
+Models tried before, kept here so nobody retries them: the pair cohesion of Tartakovsky &
+Panchenko 2016 (a pair force κ m m cos(3πr/2h)), Akinci et al. 2013's cohesion kernel, and
+wider smooth attractions (Nugent & Posch 2000's van der Waals term) all make the water a jelly.
+The attraction's virial presses the interior to ~σ/H (3 kPa where σ/R is 100 Pa), and SPH
+particles packed under a pressure resist shear like a jammed solid whose modulus grows with it:
+the drop rang at 0.44-0.55 × Lamb's period (0.69 for the smooth attraction at 6 spacings) and a
+square stopped as an octagon. (That model's σ calibration also assumed number density ρ0/m,
+which is 0.785/Δx² at the engine's particle mass: its σ was 0.62 of the one asked for.) A pair
+force with zero virial, attraction minus a shorter repulsion, swells the drop (its surface
+energy falls as density does, and free-surface solvers hold no tension). The capillary stress
+tensor (Hu & Adams 2006 forms) pulls the surface layer into pairs; CSF on lists within h shed
+the lattice's tips.
 
-What it reproduces and what it does not (measured; README "Surface tension"): it is stable
-with every solver in 2D and 3D, a drop holds together at rest density, a square of water pulls
-its corners in (outline spread 0.32 → 0.13) and keeps its area. It does NOT behave as a liquid
-at rest: the 2D drop oscillates at about twice Lamb's frequency (period 0.44–0.55 × Lamb's
-2π/√(6σ/(ρR³)) with DFSPH and WCSPH, shorter as R/h grows: 0.55 at R = 5h, 0.44 at R = 7.5h),
-the relaxed square stops as a rounded octagon, and a weightless 2:1 slab keeps its aspect
-ratio. The attraction's bulk virial presses the interior to ~6σ/h (measured 2150 Pa at σ = 10
-N/m, h = 2 cm, where the Laplace pressure is σ/R = 100 Pa), and a packing of SPH particles
-under that pressure resists shear like a jammed solid whose elastic and yield stresses dwarf
-the capillary ones (σ/R). Every cohesion model tried shares this (Akinci et al. 2013's cohesion
-is stiffer still, and a pair force with zero bulk virial, φ + 2.32 (1 − q), was 4× stiffer
-again: 0.12 × Lamb's period); models that act only at the surface stay liquid but, with the 8
-(2D) to 26 (3D) neighbours of h = 2 × spacing, their surfaces were noisy and shed particles.
-Among those, the capillary stress σ|∇c|(I − n̂n̂) (Lafaurie et al. 1994) in SPH's symmetric
-and difference forms (Hu & Adams 2006) pulled the surface layer into pairs within 5 frames
-(tensile instability); with Monaghan 2000's artificial stress the drop kept its layer for
-0.1 s and still fell apart within 3 s; CSF along the normal with a renormalised tangential
-curvature, clamped to |κ| ≤ 1/h, grew bumps and shed the lattice's tips within 0.1 s.
+Walls: the colour counts fluid particles only, so a wall looks like a surface along which the
+normal lies flat (κ ≈ 0 on a flat wall): neither wetting nor sticky, no contact-angle model.
+Momentum: CSF forces are per particle, not pairwise; their sum over a closed surface vanishes
+only to the accuracy of κ, so the net force is taken off the surface particles (``add_balanced``):
+the body's momentum is kept to rounding. (Several drops in one body share that correction.)
 
-Walls: fluid–wall pairs feel no cohesion (boundary neighbours are not used): walls are neither
-wetting nor sticky (no contact-angle model).
-
-Time step: a capillary wave of wavelength ~h must be resolved (Brackbill et al. 1992:
-dt ≤ √(ρ0 h³ / (2π σ))), and the pair force is a stiff spring: dt ≤ 1/ω with ω² = κ m (3π/2h)
-· 2N (``pair_dt``: φ's steepest slope, twice the rest lattice's N neighbours), 0.057 √(ρ0 h³/σ)
-in 2D and 0.041 √(ρ0 h³/σ) in 3D at h = 2 × spacing — the tighter of the two. ``attach`` lowers
-the body's ``StepControl.max_dt`` to it. Measured: a weightless square of water at σ = 300 N/m,
-h = 4 cm, broke apart at dt = 0.5 √(ρ0 h³/(2πσ)) and relaxed at 0.26 of it (this limit: 0.14).
-Limit not covered: a 30 cm drop at σ = 100 N/m (interior ~16 kPa) falling 0.8 m onto the floor
-collapsed there (30 × rest density) with the balanced preset even at this limit (1.4 ms); it
-landed with max_dt = 1 ms or the accurate preset, and at σ = 30 N/m with balanced.
+Time step: capillary waves of wavelength ~Δx must be resolved, Brackbill et al.'s dt ≤
+√(ρ0 Δx³ / (2π σ)); ``attach`` lowers the body's ``StepControl.max_dt`` to it.
 Runs only on bodies with a SurfaceTension component; σ = 0 adds nothing.
 """
 import math
@@ -64,15 +71,19 @@ import esper
 import numba
 import numpy as np
 
-from engine.components import (Acceleration, Fluid, FluidNeighbours, Kernel, Mass, Position,
-                               StepControl)
-from engine.kernels import FASTMATH, separation
-from engine.lattice import lattice_sites
+from engine.components import (Acceleration, CellGrid, Fluid, Kernel, Mass, NeighbourList,
+                               ParticleArray, Position, StepControl)
+from engine.kernels import FASTMATH, constants, spiky_gradient
 from engine.schedule import FORCES
+from systems.neighbour_grid import fill_lists
 
-# ∫₀¹ q^k cos(3πq/2) dq, closed forms (see the module docstring)
-MOMENT_3 = 2.0 * (16.0 + 24.0 * math.pi - 9.0 * math.pi ** 3) / (27.0 * math.pi ** 4)
-MOMENT_4 = 2.0 * (144.0 * math.pi ** 2 - 128.0 - 27.0 * math.pi ** 4) / (81.0 * math.pi ** 5)
+SUPPORT = 2.0          # the surface terms' kernel support, in units of h
+# a particle's surface weight ramps from 0 to 1 as |∇c| goes from RAMP[0] to RAMP[1] times its
+# value at a flat surface: inside, |∇c| is lattice noise (measured: ≤ 3 % of the surface's)
+RAMP = (0.3, 0.4)
+# δ = C|∇c|: the colour falls from 1 to ½ at the last particle, so the fluid side holds half of
+# the jump (continuum); a flat lattice's layers sum to 1/2.03 of it (tested)
+DELTA_SCALE = 2.0
 
 
 class SurfaceTensionParameterError(ValueError):
@@ -83,36 +94,86 @@ class SurfaceTensionParameterError(ValueError):
 
 @dataclass(eq=False)
 class SurfaceTension:
-    """Surface tension σ (N/m) of the body and the pair coefficient κ it implies
-    (aᵢ = κ Σⱼ mⱼ φ(rᵢⱼ/h) r̂ᵢⱼ, m³/(kg s²)·… in SI), and the capillary time-step limit (s)."""
+    """Surface tension σ (N/m) of the body and the constants of its surface force: support H
+    (m), rest volume V of a particle (m^dim), the |∇c| (1/m) where a particle's surface weight
+    starts and ends its ramp, the δ scale C, the largest curvature (1/m) the force uses, and
+    the capillary time-step limit (s)."""
     sigma: float
-    coefficient: float
+    support: float
+    volume: float
+    ramp_start: float
+    ramp_end: float
+    delta_scale: float
+    max_curvature: float
     capillary_dt: float = float("inf")
 
 
-def pair_coefficient(sigma, rest_density, h, dim):
-    """κ of the pair force that gives surface tension ``sigma`` (derivation: module docstring)."""
-    if dim == 2:
-        return -3.0 * sigma / (rest_density ** 2 * h ** 4 * MOMENT_3)
-    return -8.0 * sigma / (math.pi * rest_density ** 2 * h ** 5 * MOMENT_4)
+class SurfaceNeighbours(NeighbourList):
+    """Fluid particles within the surface terms' support H = 2h (itself included)."""
+    headroom = 8
 
 
-def brackbill_dt(sigma, rest_density, h):
-    """Brackbill et al. 1992's capillary limit √(ρ h³ / (2π σ)) (inf for σ = 0)."""
-    return math.sqrt(rest_density * h ** 3 / (2.0 * math.pi * sigma)) if sigma > 0 else float("inf")
+class ColourGradient(ParticleArray):
+    """(capacity, dim) ∇c (1/m), rebuilt every substep by SurfaceTensionForce."""
+    recomputed = True
 
 
-def pair_dt(kappa, mass, spacing, h, dim):
-    """1/ω for the pair force's stiffness, ω² = κ m Σⱼ max|dφ/dr| = κ m (3π/2h) · 2 N, N the
-    rest lattice's neighbours within h (twice as many, all at the steepest point of φ: an
-    upper bound that holds while water is compressed, as at an impact). Half of symplectic
-    Euler's limit 2/ω; inf for κ = 0."""
-    if kappa <= 0:
-        return float("inf")
-    _, r = lattice_sites(spacing, h, dim)
-    neighbours = int(np.count_nonzero((r > 0) & (r < h)))
-    omega2 = kappa * mass * (1.5 * math.pi / h) * 2 * neighbours
-    return 1.0 / math.sqrt(omega2)
+class SurfaceNormal(ParticleArray):
+    """(capacity, dim) outward unit normal −∇c/|∇c| of a surface particle, 0 elsewhere."""
+    recomputed = True
+
+
+class SurfaceAcceleration(ParticleArray):
+    """(capacity, dim) m/s²: each particle's surface force per mass before the net force is
+    taken off (``add_balanced``)."""
+    recomputed = True
+
+
+class SurfaceWeight(ParticleArray):
+    """(capacity,) how much of a surface particle a particle is, 0 to 1 (``surface_weight``)."""
+    recomputed = True
+
+
+@numba.njit(inline="always", cache=True)
+def surface_weight(g, start, end):
+    """0 below |∇c| = start, 1 above end, linear between: no particle's force or normal
+    switches on at once as it nears the surface."""
+    return min(max((g - start) / (end - start), 0.0), 1.0)
+
+
+def flat_surface(spacing, support, dim):
+    """|∇c| (1/m) of each layer of a square (cubic) lattice of ``spacing`` under a flat free
+    surface, top layer first, down to where the kernel no longer reaches the surface: the spiky
+    kernel of ``support``, summed over lattice points as the simulation sums it."""
+    span = int(math.ceil(support / spacing))
+    axis = np.arange(-span, span + 1) * spacing
+    c_grad = constants(support, dim).spiky_grad
+    gradients = []
+    for layer in range(span + 1):
+        ys = -np.arange(0, layer + span + 1) * spacing        # the lattice below the surface
+        grids = np.meshgrid(*([axis, ys] + ([axis] if dim == 3 else [])), indexing="ij")
+        pts = np.stack([g.ravel() for g in grids], axis=1)
+        sep = np.zeros(dim)
+        sep[1] = -layer * spacing
+        d = sep - pts
+        r = np.linalg.norm(d, axis=1)
+        inside = (r > 0) & (r < support)
+        s = -c_grad * (support - r[inside]) ** 2 / r[inside]
+        gradients.append(abs(spacing ** dim * np.sum(s * d[inside, 1])))
+    return np.array(gradients)
+
+
+def calibration(spacing, h, dim):
+    """(H, V, ramp start, ramp end) of a body: the support, the rest volume and the |∇c| of
+    the surface weight's ramp, relative to a flat lattice's surface layer."""
+    support = SUPPORT * h
+    top = flat_surface(spacing, support, dim)[0]
+    return support, spacing ** dim, RAMP[0] * top, RAMP[1] * top
+
+
+def brackbill_dt(sigma, rest_density, spacing):
+    """Brackbill et al. 1992's capillary limit √(ρ Δx³ / (2π σ)) (inf for σ = 0)."""
+    return math.sqrt(rest_density * spacing ** 3 / (2.0 * math.pi * sigma)) if sigma > 0 else float("inf")
 
 
 def _sigma(value):
@@ -135,7 +196,8 @@ class SurfaceTensionForce(esper.Processor):
     name = "surface_tension"
     effect = "surface_tension"
     stage = FORCES
-    requires = (Fluid, SurfaceTension, Position, Mass, Acceleration, Kernel, FluidNeighbours)
+    requires = (Fluid, SurfaceTension, Position, Mass, Acceleration, CellGrid, SurfaceNeighbours,
+                ColourGradient, SurfaceNormal, SurfaceWeight, SurfaceAcceleration)
 
     @staticmethod
     def attach(sim, sigma):
@@ -143,45 +205,143 @@ class SurfaceTensionForce(esper.Processor):
         "surface_tension", sigma=...), a scene file's [effects.surface_tension]. Replaces an
         earlier one. Lowers the body's max_dt to the capillary limit."""
         sigma = _sigma(sigma)
-        rho0 = sim.rest_density
-        kappa = pair_coefficient(sigma, rho0, sim.h, sim.dim)
-        st = SurfaceTension(sigma, kappa, min(brackbill_dt(sigma, rho0, sim.h),
-                                              pair_dt(kappa, sim.particle_mass, sim.spacing, sim.h, sim.dim)))
+        support, volume, start, end = calibration(sim.spacing, sim.h, sim.dim)
+        st = SurfaceTension(sigma, support, volume, start, end, DELTA_SCALE,
+                            (sim.dim - 1) / sim.spacing,
+                            brackbill_dt(sigma, sim.rest_density, sim.spacing))
         control = sim.component(StepControl)
         control.max_dt = min(control.max_dt, st.capillary_dt)
+        rows, dtype = sim.component(Position).data.shape, sim.component(Position).data.dtype
+        sim.attach(SurfaceNeighbours(np.zeros((rows[0], 1), np.int32), np.zeros(rows[0], np.int32)))
+        sim.attach(ColourGradient(np.zeros(rows, dtype)))
+        sim.attach(SurfaceNormal(np.zeros(rows, dtype)))
+        sim.attach(SurfaceWeight(np.zeros(rows[0], dtype)))
+        sim.attach(SurfaceAcceleration(np.zeros(rows, dtype)))
         return sim.attach(st)
 
     def process(self, dt):
-        for _, (fluid, st, pos, mass, acc, kernel, nbrs) in esper.get_components(*self.requires):
-            if st.coefficient == 0.0 or fluid.count == 0:
+        for _, (fluid, st, pos, mass, acc, grid, nbrs, grad, normal, weight, surface) in esper.get_components(*self.requires):
+            n = fluid.count
+            if st.sigma == 0.0 or n == 0:
                 continue
+            fill_lists(pos.data, n, pos.data, grid.start, grid, st.support * st.support, nbrs)
             real = pos.data.dtype.type        # the body's float type: one compiled signature
-            cohesion(pos.data, mass.data, fluid.count, nbrs.index, nbrs.count, real(kernel.h),
-                     real(st.coefficient), acc.data)
+            c_grad = real(constants(st.support, pos.data.shape[1]).spiky_grad)
+            surface_normals(pos.data, n, nbrs.index, nbrs.count, real(st.support), c_grad,
+                            real(st.volume), real(st.ramp_start), real(st.ramp_end), grad.data,
+                            normal.data, weight.data)
+            curvature_force(pos.data, mass.data, n, nbrs.index, nbrs.count, real(st.support),
+                            c_grad, real(st.volume), real(st.sigma * st.delta_scale),
+                            real(st.max_curvature), grad.data, normal.data, weight.data,
+                            surface.data)
+            add_balanced(surface.data, mass.data, weight.data, n, acc.data)
 
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
-def cohesion(pos, mass, n, index, count, h, kappa, acc):
-    """aᵢ += κ Σⱼ mⱼ cos(3π rᵢⱼ / 2h) (xᵢ − xⱼ)/rᵢⱼ over the fluid neighbours within h. A
-    gather: row i writes only its own acceleration, summed in neighbour-list order."""
+def surface_normals(pos, n, index, count, support, c_grad, volume, start, end, grad, normal,
+                    weight):
+    """grad[i] = ∇cᵢ = V Σⱼ ∇ᵢW(xᵢ − xⱼ); weight[i] = surface_weight(|∇cᵢ|); normal[i] =
+    −∇cᵢ/|∇cᵢ| where the weight is not 0, else 0. A gather, summed in list order."""
     dim = pos.shape[1]
-    a = 1.5 * math.pi / h
-    h2 = h * h
     for i in numba.prange(n):
-        ax = 0.0
-        ay = 0.0
-        az = 0.0
+        gx = 0.0
+        gy = 0.0
+        gz = 0.0
+        for k in range(count[i]):
+            wx, wy, wz = spiky_gradient(pos, i, pos, index[i, k], support, c_grad)
+            gx += wx
+            gy += wy
+            gz += wz
+        gx *= volume
+        gy *= volume
+        gz *= volume
+        g = math.sqrt(gx * gx + gy * gy + gz * gz)
+        w = surface_weight(g, start, end)
+        inv = -1.0 / g if w > 0.0 else 0.0
+        weight[i] = w
+        grad[i, 0] = gx
+        grad[i, 1] = gy
+        normal[i, 0] = gx * inv
+        normal[i, 1] = gy * inv
+        if dim == 3:
+            grad[i, 2] = gz
+            normal[i, 2] = gz * inv
+
+
+@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+def curvature_force(pos, mass, n, index, count, support, c_grad, volume, sigma_c, max_curvature,
+                    grad, normal, weight, surface):
+    """κᵢ from the neighbours' normals, each weighted by its surface weight (module docstring,
+    pass 2), then surface[i] = −σC κᵢ wᵢ|∇cᵢ| n̂ᵢ V/mᵢ (0 for a particle without a normal). A
+    gather: row i writes only its own row."""
+    dim = pos.shape[1]
+    for i in numba.prange(n):
+        surface[i, 0] = 0.0
+        surface[i, 1] = 0.0
+        if dim == 3:
+            surface[i, 2] = 0.0
+        if weight[i] == 0.0:
+            continue
+        nx = normal[i, 0]
+        ny = normal[i, 1]
+        nz = normal[i, 2] if dim == 3 else 0.0
+        spread = 0.0        # Σ V (n̂ⱼ − n̂ᵢ)·∇ᵢW
+        moment = 0.0        # Σ V (xⱼ − xᵢ)·(I − n̂ᵢn̂ᵢᵀ)∇ᵢW
         for k in range(count[i]):
             j = index[i, k]
-            dx, dy, dz, r2 = separation(pos, i, pos, j)
-            if r2 >= h2 or r2 == 0.0:      # itself, or coincident: no direction to act along
+            wj = weight[j]
+            if wj == 0.0:
                 continue
-            r = math.sqrt(r2)
-            f = kappa * mass[j] * math.cos(a * r) / r
-            ax += f * dx
-            ay += f * dy
-            az += f * dz
-        acc[i, 0] += ax
-        acc[i, 1] += ay
+            mx = normal[j, 0]
+            my = normal[j, 1]
+            mz = normal[j, 2] if dim == 3 else 0.0
+            wx, wy, wz = spiky_gradient(pos, i, pos, j, support, c_grad)
+            wx *= wj
+            wy *= wj
+            wz *= wj
+            spread += (mx - nx) * wx + (my - ny) * wy + (mz - nz) * wz
+            rx = pos[j, 0] - pos[i, 0]
+            ry = pos[j, 1] - pos[i, 1]
+            rz = pos[j, 2] - pos[i, 2] if dim == 3 else 0.0
+            rn = rx * nx + ry * ny + rz * nz
+            wn = wx * nx + wy * ny + wz * nz
+            moment += rx * wx + ry * wy + rz * wz - rn * wn
+        if moment <= 0.0:
+            continue
+        kappa = min(max((dim - 1) * spread / moment, -max_curvature), max_curvature)
+        g = math.sqrt(grad[i, 0] * grad[i, 0] + grad[i, 1] * grad[i, 1]
+                      + (grad[i, 2] * grad[i, 2] if dim == 3 else 0.0))
+        s = -sigma_c * kappa * weight[i] * g * volume / mass[i]
+        surface[i, 0] = s * nx
+        surface[i, 1] = s * ny
         if dim == 3:
-            acc[i, 2] += az
+            surface[i, 2] = s * nz
+
+
+@numba.njit(cache=True)
+def add_balanced(surface, mass, weight, n, acc):
+    """acc += surface − wᵢ F/Σ mⱼwⱼ, F = Σ mⱼ surface[j]: the net force, which the curvature's
+    errors leave (1–2 % of the inward total on a drop; a weightless drop drifted 6 mm in 3 s),
+    is taken off the surface particles in proportion to their weight, so the body's momentum is
+    kept. Summed serially, in row order: the same bits whatever the thread count."""
+    dim = surface.shape[1]
+    fx = 0.0
+    fy = 0.0
+    fz = 0.0
+    total = 0.0
+    for i in range(n):
+        fx += mass[i] * surface[i, 0]
+        fy += mass[i] * surface[i, 1]
+        if dim == 3:
+            fz += mass[i] * surface[i, 2]
+        total += mass[i] * weight[i]
+    if total == 0.0:
+        return
+    fx /= total
+    fy /= total
+    fz /= total
+    for i in range(n):
+        acc[i, 0] += surface[i, 0] - weight[i] * fx
+        acc[i, 1] += surface[i, 1] - weight[i] * fy
+        if dim == 3:
+            acc[i, 2] += surface[i, 2] - weight[i] * fz

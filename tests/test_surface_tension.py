@@ -1,7 +1,7 @@
-"""Surface tension (systems/surface_tension.py, Tartakovsky & Panchenko 2016 pairwise force):
-its coefficient follows from σ, a square of water pulls itself round, drops hold together in 2D
-and 3D with every solver, bad parameters are refused, σ = 0 is no force — and the 2D drop's
-oscillation period, which this model does not reproduce yet (an expected failure, below)."""
+"""Surface tension (systems/surface_tension.py, Brackbill et al. 1992's continuum surface force
+on wide lists): the force on a lattice disc or sphere is the Laplace pressure, the 2D drop
+rings at Lamb's period, a square of water pulls itself into a disc, drops stay sane in 2D and
+3D with every solver, bad parameters are refused, σ = 0 is no force."""
 import math
 
 import numba
@@ -10,7 +10,7 @@ import pytest
 
 import systems.surface_tension as st
 from engine import Simulation, runtime
-from engine.components import Velocity
+from engine.components import Acceleration, Velocity
 from engine.schedule import SOLVERS
 
 
@@ -39,40 +39,67 @@ def outline_spread(points, bins=24):
     return (outer.max() - outer.min()) / outer.mean()
 
 
-def test_the_coefficient_is_derived_from_sigma():
-    """σ = −(ρ0²/3) κ h⁴ ∫q³φ (2D), −(π/8) ρ0² κ h⁵ ∫q⁴φ (3D), φ = cos(3πq/2): the closed
-    forms of the moments agree with quadrature, and κ gives back σ."""
-    q = np.linspace(0.0, 1.0, 200001)
-    phi = np.cos(1.5 * np.pi * q)
-    assert st.MOMENT_3 == pytest.approx(np.trapezoid(q ** 3 * phi, q), rel=1e-8)
-    assert st.MOMENT_4 == pytest.approx(np.trapezoid(q ** 4 * phi, q), rel=1e-8)
-    rho0, h = 1000.0, 0.02
-    k2 = st.pair_coefficient(0.0728, rho0, h, 2)
-    k3 = st.pair_coefficient(0.0728, rho0, h, 3)
-    assert -(rho0 ** 2 / 3) * k2 * h ** 4 * np.trapezoid(q ** 3 * phi, q) == pytest.approx(0.0728)
-    assert -(np.pi / 8) * rho0 ** 2 * k3 * h ** 5 * np.trapezoid(q ** 4 * phi, q) == pytest.approx(0.0728)
+def ball(R, spacing, dim, centre=0.5):
+    """Lattice points within R of the centre: a disc (2D) or a sphere (3D)."""
+    axis = np.arange(-R, R + 1e-9, spacing)
+    grids = np.meshgrid(*([axis] * dim), indexing="ij")
+    points = np.stack([g.ravel() for g in grids], axis=1)
+    return points[np.sum(points ** 2, axis=1) <= R * R] + centre
+
+
+def test_half_the_colour_jump_lies_on_the_fluid_side():
+    """δ = 2|∇c|: summed over every layer of a flat lattice, Δx Σ|∇c| is ½ (the colour falls
+    from 1 to about ½ at the last particle), in 2D and 3D. On that lattice the first two layers
+    get surface normals and the third (|∇c| under a tenth of the first's) does not."""
+    for dim in (2, 3):
+        layers = st.flat_surface(0.01, 0.04, dim)
+        assert 0.01 * layers.sum() == pytest.approx(0.5, rel=0.02)
+        assert layers[0] > layers[1] > layers[2] and layers[-1] < 1e-9
+        assert st.RAMP[0] * layers[0] < layers[1] and layers[2] < st.RAMP[0] * layers[0]
+    assert st.DELTA_SCALE == 2.0
+
+
+@pytest.mark.parametrize("dim, spacing, R, low", [(2, 0.01, 0.1, 0.95), (2, 0.005, 0.1, 0.95),
+                                                  (3, 0.02, 0.16, 0.9)])
+def test_the_force_on_a_lattice_ball_is_the_laplace_pressure(dim, spacing, R, low):
+    """Summed over the surface band, the inward force is σκ times the area: 2πσ on a disc (κ =
+    1/R), 8πσR on a sphere (κ = 2/R). Measured: 0.976 and 1.013 (2D), 0.950 (3D). Nothing
+    acts inside, and the net force is 0 to rounding (CSF's own, 1–2 % of the total, is taken
+    off the surface particles)."""
+    sigma = 10.0
+    sim = Simulation(dim=dim, domain=(1.0,) * dim, spacing=spacing, solver="dfsph",
+                     gravity=(0.0,) * dim, viscosity=False)
+    sim.add_particles(ball(R, spacing, dim))
+    sim.add_effect("surface_tension", sigma=sigma)
+    sim.tick("neighbour_grid")
+    sim.tick("surface_tension")
+    a = sim.component(Acceleration).data[:sim.count]
+    q = sim.positions - 0.5
+    r = np.linalg.norm(q, axis=1)
+    volume = sim.count * spacing ** dim
+    radius = math.sqrt(volume / math.pi) if dim == 2 else (3 * volume / (4 * math.pi)) ** (1 / 3)
+    inward = -np.sum(sim.particle_mass * np.sum(a * q, axis=1) / r)
+    exact = 2 * math.pi * sigma if dim == 2 else 8 * math.pi * sigma * radius
+    assert low * exact < inward < 1.05 * exact
+    assert np.all(a[r < R - 2 * sim.h] == 0.0)
+    assert np.abs(np.sum(sim.particle_mass * a, axis=0)).max() < 1e-9 * inward
+
+
+def test_the_step_is_capped_at_brackbills_capillary_limit():
+    """dt ≤ √(ρ Δx³/(2πσ)): no limit in practice for water's σ at game spacings."""
     sim = Simulation(dim=2, domain=(1.0, 1.0), spacing=0.01, solver="dfsph")
-    effect = sim.add_effect("surface_tension", sigma=0.0728)
-    assert effect.coefficient == pytest.approx(st.pair_coefficient(0.0728, 1000.0, sim.h, 2))
-    # the substep is capped by the pair force's stiffness, 1/ω with ω² = κ m (3π/2h)·2N (N = 8
-    # lattice neighbours within h in 2D, 26 in 3D), tighter than Brackbill's √(ρ h³/(2πσ))
-    assert sim.max_dt == pytest.approx(1 / 120)           # water's σ: no limit in practice
-    for dim, neighbours in ((2, 8), (3, 26)):
-        strong = Simulation(dim=dim, domain=(1.0,) * dim, spacing=0.01, solver="dfsph")
-        kappa = strong.add_effect("surface_tension", sigma=1000.0).coefficient
-        omega2 = kappa * strong.particle_mass * 1.5 * np.pi / strong.h * 2 * neighbours
-        assert strong.max_dt == pytest.approx(1 / math.sqrt(omega2))
-        assert strong.max_dt < math.sqrt(1000 * strong.h ** 3 / (2 * math.pi * 1000.0))
+    sim.add_effect("surface_tension", sigma=0.0728)
+    assert sim.max_dt == pytest.approx(1 / 120)
+    strong = Simulation(dim=3, domain=(1.0,) * 3, spacing=0.01, solver="dfsph")
+    strong.add_effect("surface_tension", sigma=1000.0)
+    assert strong.max_dt == pytest.approx(math.sqrt(1000 * 0.01 ** 3 / (2 * math.pi * 1000.0)))
 
 
-def test_a_square_pulls_itself_round_and_keeps_its_area():
-    """A 0.2 m square (400 particles, no gravity, σ = 30 N/m) relaxes towards a disc of radius
-    s/√π: its
-    outline's spread falls from 0.32 to under half that, its area (from the radius of gyration,
-    R = √2 r_g for a disc) within 1 % of the square's. Measured: spread 0.13–0.14 after 0.5–1 s
-    (0.18 at σ = 10 N/m) — the drop stops
-    as a rounded octagon, not a disc (systems/surface_tension.py: the cohesion makes the
-    particle packing solid-like), which the last assertion records as an expected failure."""
+def test_a_square_pulls_itself_into_a_disc_and_keeps_its_area():
+    """A 0.2 m square (400 particles, no gravity, σ = 30 N/m) becomes a disc of radius s/√π: its
+    outline's spread falls from 0.32 to that of a lattice disc of as many particles (0.03;
+    measured 0.10 after 0.75 s, 0.05 after 1.5 s), its area (from the radius of gyration, R =
+    √2 r_g for a disc) within 1 % of the square's."""
     L = 0.2
     sim = Simulation(dim=2, domain=(1.0, 1.0), spacing=0.01, solver="dfsph", gravity=(0.0, 0.0),
                      viscosity=False)
@@ -80,15 +107,13 @@ def test_a_square_pulls_itself_round_and_keeps_its_area():
     start = outline_spread(sim.positions)
     assert start == pytest.approx(0.32, abs=0.01)
     sim.add_effect("surface_tension", sigma=30.0)
-    for _ in range(45):
+    for _ in range(90):
         sim.step(1 / 60)
     x = sim.positions
     assert np.all(np.isfinite(x))
-    assert outline_spread(x) < 0.5 * start
+    assert outline_spread(x) < 0.08
     radius = math.sqrt(2.0 * np.mean(np.sum((x - x.mean(0)) ** 2, axis=1)))
     assert math.pi * radius ** 2 == pytest.approx(L * L, rel=0.01)
-    if outline_spread(x) > 0.08:            # a lattice disc of as many particles: 0.03
-        pytest.xfail(f"outline spread {outline_spread(x):.3f}: a rounded octagon, not a disc")
 
 
 def oscillating_drop(R=0.1, spacing=0.01, sigma=10.0, solver="dfsph", periods=2.5):
@@ -96,8 +121,9 @@ def oscillating_drop(R=0.1, spacing=0.01, sigma=10.0, solver="dfsph", periods=2.
     the mode-2 velocity field v = A (x, −y)/R (5 % of R in amplitude) and followed for
     ``periods``; returns (times, mean(x² − y²), Lamb's period, the simulation)."""
     T0 = drop_period_2d(sigma, R, 1000.0)
+    options = dict(tensile_k=0.0) if solver == "pbf" else None
     sim = Simulation(dim=2, domain=(1.0, 1.0), spacing=spacing, solver=solver,
-                     gravity=(0.0, 0.0), viscosity=False)
+                     gravity=(0.0, 0.0), viscosity=False, solver_options=options)
     sim.add_particles(lattice_disc(R, spacing, 0.5))
     sim.add_effect("surface_tension", sigma=sigma)
     while sim.time < T0:
@@ -122,23 +148,17 @@ def measured_period(times, signal):
     return 2.0 * float(np.mean(np.diff(crossings)))
 
 
-def test_a_drop_holds_together_and_oscillates():
-    """The restoring force exists: the mode-2 deformation swings back and forth, the drop
-    stays round (no particle beyond 1.1 R) and at rest density."""
-    times, signal, T0, sim = oscillating_drop(periods=1.5)
-    T = measured_period(times, signal)
-    assert 0.3 * T0 < T < 1.2 * T0
+@pytest.mark.parametrize("solver, spacing", [("dfsph", 0.01), ("dfsph", 0.005), ("wcsph", 0.01),
+                                             ("pbf", 0.01)])
+def test_drop_oscillation_period_matches_lamb_within_10_percent(solver, spacing):
+    """Lamb's 2π√(ρR³/(6σ)) for a 0.1 m drop at σ = 10 N/m; the drop stays round (no particle
+    beyond 1.1 R) and at rest density. Measured: 0.948 and 0.952 (DFSPH at 1 cm and 5 mm),
+    0.957 (WCSPH), 0.979 (PBF without its tensile correction, an attraction of its own)."""
+    times, signal, T0, sim = oscillating_drop(spacing=spacing, solver=solver, periods=2.5)
+    assert measured_period(times, signal) == pytest.approx(T0, rel=0.10)
     q = sim.positions - sim.positions.mean(0)
     assert np.linalg.norm(q, axis=1).max() < 1.1 * 0.1
     assert np.mean(sim.densities) == pytest.approx(1000.0, rel=0.02)
-
-
-@pytest.mark.xfail(strict=True, reason="the period comes out about half of Lamb's (0.55 T0 at "
-                   "R = 5 h, shorter at larger R/h): the cohesion's interior pressure ~6σ/h "
-                   "makes the particle arrangement resist shear (README, Surface tension)")
-def test_drop_oscillation_period_matches_lamb_within_10_percent():
-    times, signal, T0, _ = oscillating_drop(periods=2.5)
-    assert measured_period(times, signal) == pytest.approx(T0, rel=0.10)
 
 
 @pytest.mark.parametrize("solver", sorted(SOLVERS))
@@ -208,9 +228,9 @@ def test_the_same_whatever_the_thread_count_and_no_recompile_between_scenes():
     previous = runtime.threads()
     try:
         one = run(1)
-        compiled = len(st.cohesion.signatures)
+        compiled = len(st.surface_normals.signatures), len(st.curvature_force.signatures)
         two = run(min(2, numba.config.NUMBA_NUM_THREADS))
     finally:
         runtime.set_threads(previous)
     assert np.array_equal(one, two)
-    assert len(st.cohesion.signatures) == compiled
+    assert (len(st.surface_normals.signatures), len(st.curvature_force.signatures)) == compiled
