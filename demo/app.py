@@ -37,7 +37,7 @@ DEMO_SCENES = [
     ("tilted tank (turning gravity)", "tilt", {}),
     ("obstacles the water flows around", "obstacles", {}),
     ("wave maker (a moving paddle, a beach)", "wave_maker", {}),
-    ("a weightless drop with surface tension (not yet Lamb's period)", "drop", {}),
+    ("a weightless drop with surface tension (a square pulls itself round)", "drop", {}),
 ]
 
 

@@ -24,6 +24,7 @@ def cases(width, height, s):
         ("drain (a box in a corner)", "drain", dict(lo=(0.9 * width, 0.0), hi=(width, 0.1 * height))),
         ("obstacle (a rock on the floor)", "obstacle", dict(shape="circle", centre=(0.5 * width, 0.0),
                                                             radius=0.25 * height)),
+        ("surface tension (water's σ)", "surface_tension", dict(sigma=0.0728)),
     ]
 
 
