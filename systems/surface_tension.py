@@ -54,8 +54,9 @@ energy falls as density does, and free-surface solvers hold no tension). The cap
 tensor (Hu & Adams 2006 forms) pulls the surface layer into pairs; CSF on lists within h shed
 the lattice's tips.
 
-Walls: the colour counts fluid particles only, so a wall looks like a surface along which the
-normal lies flat (κ ≈ 0 on a flat wall): neither wetting nor sticky, no contact-angle model.
+Walls: the colour counts fluid particles only, so fluid against a wall has normals pointing
+into it; along a flat wall κ ≈ 0 and nothing acts. There is no contact-angle model: walls are
+neither wetting nor sticky.
 Momentum: CSF forces are per particle, not pairwise; their sum over a closed surface vanishes
 only to the accuracy of κ, so the net force is taken off the surface particles (``add_balanced``):
 the body's momentum is kept to rounding. (Several drops in one body share that correction.)
@@ -71,9 +72,9 @@ import esper
 import numba
 import numpy as np
 
-from engine.components import (Acceleration, CellGrid, Fluid, Kernel, Mass, NeighbourList,
+from engine.components import (Acceleration, CellGrid, Fluid, Mass, NeighbourList,
                                ParticleArray, Position, StepControl)
-from engine.kernels import FASTMATH, constants, spiky_gradient
+from engine.kernels import FASTMATH, constants, spiky_grad_factor, spiky_gradient
 from engine.schedule import FORCES
 from systems.neighbour_grid import fill_lists
 
@@ -82,7 +83,7 @@ SUPPORT = 2.0          # the surface terms' kernel support, in units of h
 # value at a flat surface: inside, |∇c| is lattice noise (measured: ≤ 3 % of the surface's)
 RAMP = (0.3, 0.4)
 # δ = C|∇c|: the colour falls from 1 to ½ at the last particle, so the fluid side holds half of
-# the jump (continuum); a flat lattice's layers sum to 1/2.03 of it (tested)
+# the jump (continuum); on a flat lattice Δx Σ|∇c| over the layers is 0.49 (tested)
 DELTA_SCALE = 2.0
 
 
@@ -157,8 +158,8 @@ def flat_surface(spacing, support, dim):
         sep[1] = -layer * spacing
         d = sep - pts
         r = np.linalg.norm(d, axis=1)
-        inside = (r > 0) & (r < support)
-        s = -c_grad * (support - r[inside]) ** 2 / r[inside]
+        inside = np.nonzero((r > 0) & (r < support))[0]
+        s = np.array([spiky_grad_factor(r[k], support, c_grad) for k in inside])
         gradients.append(abs(spacing ** dim * np.sum(s * d[inside, 1])))
     return np.array(gradients)
 
