@@ -39,7 +39,7 @@ disc at constant area; the interior pressure is the Laplace σ/R only. Not exact
 drop's second layer has 0.29 of the first layer's |∇c| (0.40 on the lattice), under the ramp,
 so its static force is 0.84 × 2πσ, and its response to a mode-2 deformation is 1.3 × what
 that static force predicts; the two errors meet in the 2-7 % short period. A 3D drop rang at
-0.83 (R = 8 spacings) and 0.86 (R = 10) of Lamb's 2π√(ρR³/(8σ)).
+0.83, 0.86 and 0.88 (R = 8, 10, 12 spacings) of Lamb's 2π√(ρR³/(8σ)).
 
 Models tried before, kept here so nobody retries them: the pair cohesion of Tartakovsky &
 Panchenko 2016 (a pair force κ m m cos(3πr/2h)), Akinci et al. 2013's cohesion kernel, and
