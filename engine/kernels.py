@@ -44,8 +44,13 @@ from typing import NamedTuple
 
 import numba
 
-# fastmath without nnan/ninf: kernels may still see (and propagate) a NaN honestly.
-FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
+# fastmath without nnan/ninf: kernels may still see (and propagate) a NaN honestly. Without
+# "contract" and "reassoc" too: with either, a kernel compiled in the process and the same
+# kernel loaded from numba's cache gave different bits on identical inputs (DFSPH's source
+# term, WCSPH's pressure force: LLVM fused and reordered their sums differently), so a run on
+# a cold cache and one on a warm cache diverged (tests/test_determinism.py). Measured cost:
+# about 5 % of a 10k pool frame (within this machine's run-to-run noise).
+FASTMATH = {"nsz", "arcp", "afn"}
 
 
 DENSITY_KERNELS = {"spiky": 0, "poly6": 1}   # name -> code passed to the density kernel

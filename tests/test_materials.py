@@ -222,22 +222,20 @@ def digest(sim):
 
 
 # sha256 prefixes of the state after three 1/60 s frames, computed with the code before
-# materials (commit f6bce98) on the machine named below. With fastmath, the float64 WCSPH and
-# DFSPH kernels round differently when numba has just compiled them and when it loads them
-# from its cache (measured on that commit too), so those cases list both digests.
+# materials (commit f6bce98, with engine/kernels.py's FASTMATH of today: no "contract", no
+# "reassoc") on the machine named below. With those two flags the float64 WCSPH and DFSPH
+# kernels rounded differently when numba had just compiled them and when it loaded them from
+# its cache, and each case had two digests; now a cold and a warm cache give the same one.
 RECORDED_ON = ("znver4", "0.68.1", "2.4.6")       # llvm host CPU, numba, numpy
 BEFORE = {
-    "wcsph": (lambda: scenes.dam_break(spacing=0.1, solver="wcsph"),
-              {"e1f4100322239fa8", "ddcdd45e77210269"}),
-    "dfsph": (lambda: scenes.dam_break(spacing=0.1, solver="dfsph"),
-              {"660fa9146681b242", "b11078072caf67e8"}),
-    "pbf": (lambda: scenes.dam_break(spacing=0.1, solver="pbf"), {"10fae955732cc8b4"}),
+    "wcsph": (lambda: scenes.dam_break(spacing=0.1, solver="wcsph"), {"f1c3071be8cf4ad1"}),
+    "dfsph": (lambda: scenes.dam_break(spacing=0.1, solver="dfsph"), {"e2830f12485a084f"}),
+    "pbf": (lambda: scenes.dam_break(spacing=0.1, solver="pbf"), {"cc1c1b9cbb456563"}),
     "dfsph32": (lambda: scenes.dam_break(spacing=0.1, solver="dfsph", dtype="float32"),
-                {"b84889539bfa1846"}),
-    "honey": (lambda: scenes.build("honey", spacing=0.06),
-              {"77eb11b4694be532", "e2fec30be352e2da"}),
+                {"f7cccff0dc3ae0d4"}),
+    "honey": (lambda: scenes.build("honey", spacing=0.06), {"b5b0f5b2649e8d7e"}),
     "fountain32": (lambda: scenes.build("fountain", spacing=0.08, dtype="float32"),
-                   {"8f36b39a3bba0ab5"}),
+                   {"673d98da7ee63b28"}),
 }
 
 
