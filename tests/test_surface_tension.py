@@ -153,7 +153,7 @@ def measured_period(times, signal):
 def test_drop_oscillation_period_matches_lamb_within_10_percent(solver, spacing):
     """Lamb's 2π√(ρR³/(6σ)) for a 0.1 m drop at σ = 10 N/m; the drop stays round (no particle
     beyond 1.1 R) and at rest density. Measured: 0.948 and 0.952 (DFSPH at 1 cm and 5 mm),
-    0.957 (WCSPH), 0.979 (PBF without its tensile correction, an attraction of its own)."""
+    0.963 (WCSPH), 0.979 (PBF without its tensile correction, an attraction of its own)."""
     times, signal, T0, sim = oscillating_drop(spacing=spacing, solver=solver, periods=2.5)
     assert measured_period(times, signal) == pytest.approx(T0, rel=0.10)
     q = sim.positions - sim.positions.mean(0)
