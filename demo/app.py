@@ -5,7 +5,7 @@
 
 Controls: left-drag pushes the water along the drag, right-drag attracts it, the wheel changes
 the stirrer's radius; number keys switch scenes, space pauses, R resets, H toggles the HUD,
-Esc quits. The stirrer is an ECS entity (engine.components.Stirrer, systems/stir.py) that
+Esc quits. The stirrer is an ECS entity (systems.core.components.Stirrer, systems/stir.py) that
 exists only while a mouse button is down.
 """
 import time

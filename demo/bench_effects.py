@@ -52,7 +52,7 @@ def time_scene(particles, frames, effect, params, solver_preset="balanced"):
 
 
 def _own_systems(effect):
-    from systems import EFFECTS, REGISTRY
+    from systems.registry import EFFECTS, REGISTRY
     if effect is None:
         return set()
     if effect == "viscosity":

@@ -4,11 +4,12 @@
     sim = scenes.build("dam_break")
     sim.step(1 / 60)
 """
-from . import runtime  # noqa: F401  (first: sets the OpenMP environment before numba starts)
-from . import materials, measures, presets, scenes
+from systems.core import materials, runtime  # runtime first: the OpenMP environment before numba
+
+from . import measures, presets, scenes
+from .embedding import embed
 from .schedule import StepInfo
 from .simulation import Simulation
-from .world import embed
 
 __all__ = ["Simulation", "embed", "scenes", "materials", "measures", "presets", "StepInfo",
            "runtime"]

@@ -8,8 +8,11 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from .components import BoundaryNeighbours, BoundaryParticles, FluidNeighbours, Kernel, Phase
-from .grid import INDEX, gather_rows, grid_shape, sort_by_cell
+from systems.core.components import BoundaryNeighbours, BoundaryParticles, FluidNeighbours, Kernel, Phase
+from systems.core.grid import INDEX, gather_rows, grid_shape, sort_by_cell
+from systems.density import compute_density, compute_density_phases
+from systems.neighbour_grid import fill_lists
+
 from .reference import KO_T, KO_Z, dam_break_time_scale
 
 
@@ -18,8 +21,6 @@ def densities_now(sim):
     recomputed from scratch — ``sim.densities`` holds the values of the last substep's start —
     by the Density system's own kernels: Σⱼ mⱼ W for a body of one material, the number density
     mᵢ Σⱼ W of a body of several (systems/density.py). Leaves the simulation untouched."""
-    from systems.density import compute_density, compute_density_phases
-    from systems.neighbour_grid import fill_lists
     pos = sim.positions
     n = len(pos)
     if n == 0:

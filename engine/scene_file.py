@@ -36,6 +36,8 @@ import math
 import pathlib
 import tomllib
 
+from systems.registry import EFFECTS
+
 from .simulation import Simulation
 
 BUILT_IN = pathlib.Path(__file__).with_name("scene_files")
@@ -100,7 +102,6 @@ def read(path):
             if not (isinstance(corner, list) and corner
                     and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in corner)):
                 raise SceneError(f"{path}: [[block]] #{k + 1} {key} must be a list of numbers, got {corner!r}")
-    from systems import EFFECTS
     effects = data.get("effects", {})
     if not isinstance(effects, dict):
         raise SceneError(f"{path}: [effects] must be a table of [effects.<name>] tables")

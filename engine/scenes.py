@@ -7,6 +7,7 @@ scene's fluid holds about N particles. Any other keyword goes to ``Simulation``.
 import math
 import pathlib
 
+from . import scene_file
 from .simulation import Simulation
 
 
@@ -104,14 +105,12 @@ SCENES = {
 
 def names():
     """Every scene ``build`` knows by name: the Python builders and the built-in scene files."""
-    from . import scene_file
     return sorted(set(SCENES) | set(scene_file.built_in()))
 
 
 def build(name, **overrides) -> Simulation:
     """The scene ``name`` built with ``overrides``: a Python builder of SCENES, a built-in scene
     file (engine/scene_files/<name>.toml), or the path of a scene file (engine.scene_file)."""
-    from . import scene_file
     if not isinstance(name, (str, pathlib.Path)):
         raise TypeError(f"scene must be a name or a path, got {name!r}")
     if name in SCENES:

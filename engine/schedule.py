@@ -28,14 +28,10 @@ from typing import NamedTuple
 import esper
 import numpy as np
 
-from .components import WCSPH, Fluid, Gravity, Kernel, StepControl, Stirrer, Velocity
-
-DIVERGENCE = "<divergence>"
-PRESSURE = "<pressure>"
-SOURCES = "<sources>"
-FORCES = "<forces>"
-CONSTRAINTS = "<constraints>"
-SLOTS = (SOURCES, DIVERGENCE, FORCES, PRESSURE, CONSTRAINTS)
+from systems.core.components import WCSPH, Fluid, Gravity, Kernel, StepControl, Stirrer, Velocity
+from systems.core.stages import CONSTRAINTS, DIVERGENCE, FORCES, PRESSURE, SLOTS, SOURCES
+from systems.integrate import max_speed
+from systems.registry import REGISTRY
 
 SUBSTEP = (
     SOURCES,             # effects that add or remove particles (emitters, drains, ...)
@@ -82,10 +78,8 @@ class FluidProcessor(esper.Processor):
     """
 
     def __init__(self, solver: str, frame_dt: float = 1.0 / 60.0):
-        from systems import REGISTRY    # here, not at import: systems import engine
         self.solver = solver
         self.frame_dt = frame_dt
-        from systems.integrate import max_speed
         self.systems = [REGISTRY[name]() for name in substep_names(solver)]
         self.max_speed = max_speed
         self.time = 0.0
@@ -136,8 +130,7 @@ class FluidProcessor(esper.Processor):
 def substep_names(solver: str) -> list[str]:
     """The systems of one substep for ``solver``, in order. The SOURCES and FORCES slots take
     every registered system whose class says ``stage = SOURCES`` (FORCES, CONSTRAINTS), in registration
-    order: an effect is one file and one line in systems/__init__.py, nothing here."""
-    from systems import REGISTRY
+    order: an effect is one file and one line in systems/registry.py, nothing here."""
     slots = dict(SOLVERS[solver])
     for stage in (SOURCES, FORCES, CONSTRAINTS):
         slots[stage] = tuple(n for n, cls in REGISTRY.items() if getattr(cls, "stage", None) == stage)
@@ -150,7 +143,6 @@ def substep_names(solver: str) -> list[str]:
 def solver_settings_class(solver: str):
     """The settings component of ``solver``: the ``settings`` class attribute of the first of
     its systems that names one (each solver's file defines its own)."""
-    from systems import REGISTRY
     for names in SOLVERS[solver].values():
         for name in names:
             settings = getattr(REGISTRY[name], "settings", None)

@@ -1,8 +1,8 @@
 """Simulation: one body of fluid in a box, in an esper world of its own.
 
-The fluid is one esper entity whose components (engine.components) hold all particle data;
+The fluid is one esper entity whose components (systems.core.components) hold all particle data;
 ``step`` runs the schedule (engine.schedule) in that world and switches back to the caller's
-world afterwards. ``engine.world.embed`` moves the fluid into the caller's world instead, so a game drives
+world afterwards. ``engine.embed`` (engine/embedding.py) moves the fluid into the caller's world instead, so a game drives
 it with its own ``esper.process``.
 """
 import itertools
@@ -11,24 +11,26 @@ import math
 import esper
 import numpy as np
 
-from . import checks, materials, particles
-from . import boundary
-from .lattice import lattice_kernel_sum, spiky_gradient_normalisation
-from .components import (WCSPH, Acceleration, BoundaryNeighbours, CellGrid, Density, Domain,
+from systems.core import boundary, checks, materials, particles
+from systems.core.lattice import lattice_kernel_sum, spiky_gradient_normalisation
+from systems.core.components import (WCSPH, Acceleration, BoundaryNeighbours, CellGrid, Density, Domain,
                          Fluid, FluidNeighbours, Gravity, Kernel, Mass, Material, ParticleId,
                          Phase, Position, Pressure, StepControl, Stirrer, Velocity, Walls)
-from .grid import INDEX, build_neighbour_lists, grid_shape, sort_by_cell
-from .kernels import DENSITY_KERNELS, constants, density_constant
-from .materials import material as resolve_material
+from systems.core.grid import INDEX, build_neighbour_lists, grid_shape, sort_by_cell
+from systems.core.kernels import DENSITY_KERNELS, constants, density_constant
+from systems.core.materials import material as resolve_material
+from systems.registry import EFFECTS, REGISTRY
+from systems.stir import MODES
+from systems.viscosity_force import VISCOSITY_SOLVERS, attach_viscosity, viscosity_components
+from systems.xsph import XSPH
+
 from .presets import PRESETS, SOLVER_DEFAULTS
-from .viscosity import attach_viscosity, viscosity_components
 from .world import WorldSwitch
 from .schedule import SOLVERS, FluidProcessor, StepInfo, solver_settings_class
 
 STANDARD_GRAVITY = 9.81
 STATE_EQUATIONS = {"linear": 1.0, "tait": 7.0}
 
-VISCOSITY_SOLVERS = ("auto", "explicit", "implicit")
 _world_ids = itertools.count()
 
 
@@ -44,7 +46,7 @@ class Simulation:
         "dfsph" or "pbf".
     preset : "fast", "balanced" or "accurate" (engine.presets): a solver with its settings;
         any of solver, cfl, max_substeps, max_dt, solver_options given too overrides it.
-    material : the body's own fluid, a name of ``engine.materials.MATERIALS`` or a
+    material : the body's own fluid, a name of ``systems.core.materials.MATERIALS`` or a
         FluidMaterial: what blocks are made of unless ``add_block(material=...)`` names another
         (several materials share the body, its neighbour grid and its solver, and interact).
     gravity : vector (m/s²); default 9.81 down axis 1.
@@ -63,7 +65,7 @@ class Simulation:
     artificial_viscosity : Monaghan's α for WCSPH (default 0.02) — damps acoustic jitter.
     restitution, friction : wall collision response (see systems.collision).
     density_kernel : "spiky" (default, consistent with the spiky pressure gradient) or "poly6"
-        (Müller et al. 2003's choice; measured unstable in confined water, see engine.kernels).
+        (Müller et al. 2003's choice; measured unstable in confined water, see systems.core.kernels).
     xsph : XSPH velocity smoothing strength c (systems/xsph.py); default 0.02 for DFSPH and
         PBF, 0 (off: WCSPH has artificial viscosity) for WCSPH.
     viscosity : simulate the materials' viscosity (default True; scene files turn it on with
@@ -206,7 +208,6 @@ class Simulation:
             xsph = 0.0 if solver == "wcsph" else 0.02
         xsph = checks.number("xsph", xsph, non_negative=True)
         if xsph > 0.0:
-            from systems.xsph import XSPH
             components.append(XSPH(xsph))
         self._settings = settings if settings is not None else getattr(self, "_eos", None)
         with self._in_world():
@@ -228,7 +229,7 @@ class Simulation:
         changed nothing in how the tank settles).
 
         ``material`` (default: the body's own) may be another: a name of
-        ``engine.materials.MATERIALS`` or a FluidMaterial. Its particles share the body's
+        ``systems.core.materials.MATERIALS`` or a FluidMaterial. Its particles share the body's
         neighbour grid and solver and interact with the others (pressure and viscosity between
         them); a block of one material that overlaps particles of another raises.
         """
@@ -286,7 +287,6 @@ class Simulation:
         """Attach the effect ``name`` (a key of systems.EFFECTS: "viscosity", "emitter",
         "drain", "gravity", "stir", ...) with its parameters; returns what it attached. A
         body without an effect never runs its system."""
-        from systems import EFFECTS
         checks.choice("effect", name, EFFECTS)
         try:
             attached = EFFECTS[name].attach(self, **params)
@@ -335,7 +335,7 @@ class Simulation:
         return self._masses[checks.integer("index", index, minimum=0)]
 
     def add_material(self, material):
-        """The index of ``material`` (a name of engine.materials.MATERIALS or a FluidMaterial)
+        """The index of ``material`` (a name of systems.core.materials.MATERIALS or a FluidMaterial)
         in ``self.materials``, adding it to the body if it is new: the body then carries a
         ``Phase`` (each particle's material) and its systems run their several-materials
         kernels; viscosity is chosen again for the most viscous material."""
@@ -366,7 +366,6 @@ class Simulation:
         vel = np.zeros(self.dim) if velocity is None else checks.vector("velocity", velocity, self.dim)
         radius = checks.number("radius", radius, positive=True)
         strength = checks.number("strength", strength, positive=True)
-        from systems.stir import MODES
         checks.choice("mode", mode, MODES)
         if self._stirrer is None:
             self._stirrer = Stirrer(pos, vel, radius, strength, mode)
@@ -390,14 +389,13 @@ class Simulation:
     def tick(self, name, dt=0.0):
         """Run the one system ``name`` (a key of systems.REGISTRY) once, in this simulation's
         world: for headless tests and tools that drive systems one at a time."""
-        from systems import REGISTRY
         checks.choice("system", name, REGISTRY)
         dt = checks.number("dt", dt, non_negative=True)
         with self._in_world():
             REGISTRY[name]().process(dt)
 
     def component(self, kind):
-        """The fluid entity's component of type ``kind`` (engine.components)."""
+        """The fluid entity's component of type ``kind`` (systems.core.components)."""
         if not isinstance(kind, type):
             raise TypeError(f"component takes a component class, got {kind!r}")
         with self._in_world():

@@ -1,7 +1,5 @@
-"""esper worlds: a Simulation's own, and moving one into a game's (``embed``)."""
+"""esper worlds: switching into a Simulation's own world and back."""
 import esper
-
-from . import checks
 
 
 class WorldSwitch:
@@ -19,27 +17,3 @@ class WorldSwitch:
         if esper.current_world != self.previous:
             esper.switch_world(self.previous)
 
-
-def embed(sim, priority: int = 0):
-    """Move ``sim``'s fluid into the caller's current esper world, driven by one entry
-    processor registered there at ``priority``; returns that processor.
-
-    Afterwards one ``esper.process(frame_dt)`` per game frame runs the game's processors once
-    and the fluid's substeps inside its entry processor; ``sim``'s accessors keep working and
-    ``sim.step`` still advances it (in that world)."""
-    from .simulation import Simulation
-    if not isinstance(sim, Simulation):
-        raise TypeError(f"embed takes a Simulation, got {type(sim).__name__}")
-    priority = checks.integer("priority", priority)
-    target = esper.current_world
-    if target == sim._world:
-        raise ValueError(f"the simulation already lives in the current world {target!r}")
-    comps = sim.components
-    old = sim._world
-    sim.stop_stirring()
-    entity = esper.create_entity(*comps)
-    esper.add_processor(sim._processor, priority)
-    sim._world, sim._entity = target, entity
-    if old in esper.list_worlds():
-        esper.delete_world(old)
-    return sim._processor

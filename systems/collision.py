@@ -11,8 +11,8 @@ import math
 import esper
 import numba
 
-from engine.components import Domain, Fluid, Position, Velocity, Walls
-from engine.kernels import FASTMATH
+from systems.core.components import Domain, Fluid, Position, Velocity, Walls
+from systems.core.kernels import FASTMATH
 
 
 class Collision(esper.Processor):

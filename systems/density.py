@@ -1,5 +1,5 @@
 """Density: ρᵢ = Σⱼ mⱼ W(rᵢⱼ) + ρ0 Σ_b V_b W(rᵢ_b), with the body's density kernel (spiky by
-default, poly6 optional: see engine.kernels).
+default, poly6 optional: see systems.core.kernels).
 
 The second sum is the walls' contribution (Akinci et al. 2012, "Versatile rigid-fluid coupling
 for incompressible SPH", eq. 5): boundary particles of volume V_b count as fluid at the body's
@@ -19,8 +19,8 @@ packed the neighbours are, so ρᵢ/ρ0ᵢ is the same for both fluids at rest. 
 import esper
 import numba
 
-from engine import components as c
-from engine.kernels import FASTMATH, density_w_between
+from systems.core import components as c
+from systems.core.kernels import FASTMATH, density_w_between
 
 
 class Density(esper.Processor):

@@ -36,11 +36,11 @@ import esper
 import numba
 import numpy as np
 
-from engine import checks
-from engine.components import (Acceleration, BoundaryNeighbours, BoundaryParticles, Density,
+from systems.core import checks
+from systems.core.components import (Acceleration, BoundaryNeighbours, BoundaryParticles, Density,
                                Fluid, FluidNeighbours, Gravity, Kernel, Mass, Material,
                                ParticleArray, Phase, Position, Pressure, StepControl, Velocity)
-from engine.kernels import (FASTMATH, add_weighted, fixed_order_mean, spiky_gradient,
+from systems.core.kernels import (FASTMATH, add_weighted, fixed_order_mean, spiky_gradient,
                             squared_norm)
 from systems.integrate import predict_velocity
 

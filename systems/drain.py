@@ -1,7 +1,7 @@
 """Drain: a box that removes the particles that enter it (the ``drain`` effect).
 
 Each substep, before the neighbour grid, the live rows inside [lo, hi] are dropped and the
-rest compacted in order (engine.particles.remove); ``removed`` counts them. The arrays keep
+rest compacted in order (systems.core.particles.remove); ``removed`` counts them. The arrays keep
 their capacity, so an emitter refills the rows without reallocating.
 """
 from dataclasses import dataclass
@@ -9,9 +9,9 @@ from dataclasses import dataclass
 import esper
 import numpy as np
 
-from engine import checks, particles
-from engine.components import Fluid, Position
-from engine.schedule import SOURCES
+from systems.core import checks, particles
+from systems.core.components import Fluid, Position
+from systems.core.stages import SOURCES
 
 
 @dataclass(eq=False)

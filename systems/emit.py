@@ -5,9 +5,9 @@ a segment, 3D: a square), perpendicular to ``direction`` — one row each time t
 has moved a particle spacing, all at ``speed`` along ``direction``; so it delivers about
 speed·width^(dim−1)/spacing^dim particles per second (``rate``; exactly speed/spacing rows of
 round(width/spacing)^(dim−1) particles) of the body's own material, or of ``material`` (a
-name of engine.materials.MATERIALS or a FluidMaterial: honey poured into water). ``on``
+name of systems.core.materials.MATERIALS or a FluidMaterial: honey poured into water). ``on``
 switches it. Rows go into the
-body's free capacity (engine.particles), grown by doubling when full: no esper cache is
+body's free capacity (systems.core.particles), grown by doubling when full: no esper cache is
 invalidated and no kernel recompiles. Runs at the start of a substep, before the neighbour grid.
 """
 from dataclasses import dataclass
@@ -15,9 +15,9 @@ from dataclasses import dataclass
 import esper
 import numpy as np
 
-from engine import checks, particles
-from engine.components import Fluid, Kernel, StepControl
-from engine.schedule import SOURCES
+from systems.core import checks, particles
+from systems.core.components import Fluid, Kernel, StepControl
+from systems.core.stages import SOURCES
 
 
 @dataclass(eq=False)

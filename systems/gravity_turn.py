@@ -9,9 +9,9 @@ from dataclasses import dataclass
 
 import esper
 
-from engine import checks
-from engine.components import Fluid, Gravity
-from engine.schedule import SOURCES
+from systems.core import checks
+from systems.core.components import Fluid, Gravity
+from systems.core.stages import SOURCES
 
 
 @dataclass(eq=False)

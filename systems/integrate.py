@@ -11,8 +11,8 @@ import math
 import esper
 import numba
 
-from engine.components import Acceleration, Fluid, Gravity, Position, StepControl, Velocity
-from engine.kernels import FASTMATH
+from systems.core.components import Acceleration, Fluid, Gravity, Position, StepControl, Velocity
+from systems.core.kernels import FASTMATH
 
 
 class Integrate(esper.Processor):

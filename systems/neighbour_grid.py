@@ -6,9 +6,9 @@ follow read them as nearly contiguous runs). All later passes loop over the list
 import esper
 import numpy as np
 
-from engine.components import (BoundaryNeighbours, BoundaryParticles, CellGrid, Fluid,
+from systems.core.components import (BoundaryNeighbours, BoundaryParticles, CellGrid, Fluid,
                                FluidNeighbours, Kernel, ParticleArray, Position)
-from engine.grid import build_neighbour_lists, gather_rows, sort_by_cell
+from systems.core.grid import build_neighbour_lists, gather_rows, sort_by_cell
 
 
 class NeighbourGrid(esper.Processor):

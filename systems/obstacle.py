@@ -23,10 +23,10 @@ import esper
 import numba
 import numpy as np
 
-from engine import checks
-from engine.components import BoundaryParticles, CellGrid, Fluid, Position, Velocity
-from engine.schedule import CONSTRAINTS, SOURCES
-from engine.boundary import resort as resort_boundary
+from systems.core import checks
+from systems.core.components import BoundaryParticles, CellGrid, Fluid, Position, Velocity
+from systems.core.stages import CONSTRAINTS, SOURCES
+from systems.core.boundary import resort as resort_boundary
 
 CIRCLE, BOX, POLYGON = 0, 1, 2
 

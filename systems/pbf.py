@@ -8,7 +8,7 @@ iterate (Jacobi, ``iterations`` times) the density constraints Cᵢ = max(ρᵢ/
     s_corr = −k (W(r)/W(Δq))ⁿ / D0, k = 0.1, n = 4, Δq = 0.2 h      (tensile instability, eq. 13)
 
 Macklin & Müller work in units where the constraint gradients are O(1); here ε and s_corr are
-scaled by D0 = Σₖ |∇ₖC|² of a particle on the rest lattice (engine.lattice), so the settings
+scaled by D0 = Σₖ |∇ₖC|² of a particle on the rest lattice (systems.core.lattice), so the settings
 mean the same at any resolution: ε = relaxation·D0 (1 halves each Jacobi step, which the
 symmetric λᵢ + λⱼ otherwise applies twice) and s_corr acts like a constraint error of
 k (W/W(Δq))ⁿ.
@@ -47,15 +47,15 @@ import esper
 import numba
 import numpy as np
 
-from engine import checks
-from engine.components import (Acceleration, BoundaryNeighbours, BoundaryParticles, CellGrid,
+from systems.core import checks
+from systems.core.components import (Acceleration, BoundaryNeighbours, BoundaryParticles, CellGrid,
                                Density, Domain, Fluid, FluidNeighbours, Gravity, Kernel, Mass,
                                Material, Phase, Position, Pressure, StepControl, Velocity)
-from engine.grid import gather_rows, scatter_rows, sort_by_cell
+from systems.core.grid import gather_rows, scatter_rows, sort_by_cell
 from systems.neighbour_grid import fill_lists
-from engine.kernels import (FASTMATH, add_weighted, density_w, density_w_between,
+from systems.core.kernels import (FASTMATH, add_weighted, density_w, density_w_between,
                             fixed_order_mean, spiky_gradient, squared_norm)
-from engine.lattice import lattice_sites, lattice_kernel_sum
+from systems.core.lattice import lattice_sites, lattice_kernel_sum
 
 
 CORRECTION_CAP = 0.1     # largest Δx per iteration, in kernel radii

@@ -8,7 +8,7 @@ opposite: momentum is conserved. Πᵢⱼ is Monaghan's artificial viscosity (α
 The wall term is Akinci et al. 2012's (eq. 10): the gradient of the walls' share of ρᵢ times
 pᵢ/ρᵢ², the force that conserves energy. (Mirroring pᵢ into the symmetric formula instead
 doubles it; measured here, that pumps energy into a resting pool until it boils.) Negative pressure is clamped to 0, so a free surface does not pull
-particles into clumps (tensile instability). Kernel gradient: spiky (engine.kernels).
+particles into clumps (tensile instability). Kernel gradient: spiky (systems.core.kernels).
 
 A body of several materials (it has a ``Phase``; systems/density.py) uses each particle's own
 rest density ρ0ᵢ in the state equation (pᵢ = c²(ρᵢ − ρ0ᵢ), one sound speed for all) and in
@@ -28,10 +28,10 @@ import esper
 import numba
 import numpy as np
 
-from engine.components import (Acceleration, BoundaryNeighbours, BoundaryParticles, Density,
+from systems.core.components import (Acceleration, BoundaryNeighbours, BoundaryParticles, Density,
                                Fluid, FluidNeighbours, Kernel, Mass, Material, Phase, Position,
                                Pressure, Velocity, WCSPH)
-from engine.kernels import COINCIDENT, FASTMATH, coincident_direction, separation, spiky_grad_factor
+from systems.core.kernels import COINCIDENT, FASTMATH, coincident_direction, separation, spiky_grad_factor
 
 
 class PressureForce(esper.Processor):

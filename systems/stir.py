@@ -7,8 +7,8 @@ push: aᵢ += s·w·(v_stirrer − vᵢ); attract: aᵢ += w·(s²·(x_stirrer �
 import esper
 import numba
 
-from engine.components import Acceleration, Fluid, Position, Stirrer, Velocity
-from engine.kernels import FASTMATH
+from systems.core.components import Acceleration, Fluid, Position, Stirrer, Velocity
+from systems.core.kernels import FASTMATH
 
 MODES = {"push": 0, "attract": 1}
 

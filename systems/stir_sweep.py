@@ -12,9 +12,9 @@ from dataclasses import dataclass, field
 import esper
 import numpy as np
 
-from engine import checks
-from engine.components import Fluid, Stirrer
-from engine.schedule import SOURCES
+from systems.core import checks
+from systems.core.components import Fluid, Stirrer
+from systems.core.stages import SOURCES
 
 
 class StirPath:

@@ -72,10 +72,10 @@ import esper
 import numba
 import numpy as np
 
-from engine.components import (Acceleration, CellGrid, Fluid, Mass, NeighbourList,
+from systems.core.components import (Acceleration, CellGrid, Fluid, Mass, NeighbourList,
                                ParticleArray, Position, StepControl)
-from engine.kernels import FASTMATH, constants, spiky_grad_factor, spiky_gradient
-from engine.schedule import FORCES
+from systems.core.kernels import FASTMATH, constants, spiky_grad_factor, spiky_gradient
+from systems.core.stages import FORCES
 from systems.neighbour_grid import fill_lists
 
 SUPPORT = 2.0          # the surface terms' kernel support, in units of h
@@ -89,7 +89,7 @@ DELTA_SCALE = 2.0
 
 class SurfaceTensionParameterError(ValueError):
     """A bad ``surface_tension`` parameter, named in the message. A ValueError even for a value
-    that is not a number (engine.checks would raise TypeError): Simulation.add_effect rewraps
+    that is not a number (systems.core.checks would raise TypeError): Simulation.add_effect rewraps
     TypeErrors, which would lose the class."""
 
 

@@ -30,7 +30,7 @@ destabilising. Runs only on bodies with an ImplicitViscosity component (``Simula
 
 A body of several materials (it has a ``Phase``) takes μ per pair: μ mᵢ mⱼ/(ρᵢρⱼ) becomes
 μᵢⱼ mᵢ mⱼ/(ρᵢρⱼ) with μᵢⱼ the harmonic mean of the two materials' viscosities
-(engine.materials.pair_viscosity), and a wall acts on particle i with μᵢ. μᵢⱼ is symmetric and
+(systems.core.materials.pair_viscosity), and a wall acts on particle i with μᵢ. μᵢⱼ is symmetric and
 ≥ 0, so the matrix stays symmetric positive definite and CG applies unchanged: honey is
 solved implicitly next to water, whose rows are nearly the mass matrix alone.
 """
@@ -40,10 +40,10 @@ import esper
 import numba
 import numpy as np
 
-from engine.components import (Acceleration, BoundaryNeighbours, BoundaryParticles, Density,
+from systems.core.components import (Acceleration, BoundaryNeighbours, BoundaryParticles, Density,
                                Fluid, FluidNeighbours, Gravity, Kernel, Mass, ParticleArray,
                                Phase, Position, Velocity)
-from engine.kernels import FASTMATH, separation, spiky_grad_factor
+from systems.core.kernels import FASTMATH, separation, spiky_grad_factor
 from systems.integrate import predict_velocity
 
 BLOCK = 256   # rows per partial sum of a dot product (fixed: sums must not follow the threads)

@@ -11,9 +11,9 @@ from dataclasses import dataclass
 import esper
 import numba
 
-from engine.components import (Acceleration, Density, Fluid, FluidNeighbours, Kernel, Mass,
+from systems.core.components import (Acceleration, Density, Fluid, FluidNeighbours, Kernel, Mass,
                                Position, Velocity)
-from engine.kernels import FASTMATH, density_w, separation
+from systems.core.kernels import FASTMATH, density_w, separation
 
 
 @dataclass(eq=False)

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from engine import Simulation
-from engine.components import BoundaryParticles, Kernel
-from engine.kernels import constants
+from systems.core.components import BoundaryParticles, Kernel
+from systems.core.kernels import constants
 
 
 @pytest.mark.parametrize("dim", [2, 3])

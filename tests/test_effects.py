@@ -7,7 +7,7 @@ import systems.density
 import systems.viscosity_force
 from engine import Simulation, scenes
 from engine.scene_file import SceneError, built_in, load
-from systems import EFFECTS, REGISTRY
+from systems.registry import EFFECTS, REGISTRY
 
 
 def write(tmp_path, text, name="scene.toml"):

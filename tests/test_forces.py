@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from engine import Simulation, materials, scenes
-from engine.components import Acceleration
+from systems.core.components import Acceleration
 
 
 def free_blob(dim, rng, gamma="linear"):

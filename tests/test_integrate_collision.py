@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from engine import Simulation
-from engine.components import Acceleration
+from systems.core.components import Acceleration
 
 
 def lone_particle(pos, vel, **options):

@@ -4,9 +4,9 @@ import math
 import numpy as np
 import pytest
 
-from engine.kernels import (constants, density_w, spiky_grad_factor, spiky_w, viscosity_laplacian,
+from systems.core.kernels import (constants, density_w, spiky_grad_factor, spiky_w, viscosity_laplacian,
                             viscosity_w_2d, viscosity_w_3d, poly6_w)
-from engine.lattice import lattice_kernel_sum, spiky_gradient_normalisation
+from systems.core.lattice import lattice_kernel_sum, spiky_gradient_normalisation
 
 H = 0.1
 

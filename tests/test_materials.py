@@ -8,7 +8,7 @@ import numba
 import numpy as np
 import pytest
 
-import engine.runtime
+import systems.core.runtime
 import systems.density
 import systems.dfsph
 import systems.pbf
@@ -16,8 +16,8 @@ import systems.pressure_force
 import systems.viscosity_force
 import systems.viscosity_implicit
 from engine import Simulation, materials, scenes
-from engine.components import Acceleration, Phase, StepControl, Viscosity
-from engine.materials import MATERIALS, FluidMaterial
+from systems.core.components import Acceleration, Phase, StepControl, Viscosity
+from systems.core.materials import MATERIALS, FluidMaterial
 from engine import measures
 from engine.measures import densities_now
 from engine.scene_file import SceneError, load
@@ -414,7 +414,7 @@ def test_two_materials_are_bit_identical_with_one_and_two_threads(solver):
     states = []
     try:
         for threads in (1, 2):
-            engine.runtime.set_threads(threads)
+            systems.core.runtime.set_threads(threads)
             sim = two_layers(solver, spacing=0.05)
             sim.add_effect("emitter", position=(0.4, 0.5), direction=(0.3, -1.0), speed=1.0,
                            material="honey")

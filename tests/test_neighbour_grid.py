@@ -5,7 +5,7 @@ import pytest
 
 from conftest import brute_force_pairs, listed_pairs
 from engine import Simulation
-from engine.components import BoundaryNeighbours, BoundaryParticles, FluidNeighbours
+from systems.core.components import BoundaryNeighbours, BoundaryParticles, FluidNeighbours
 
 
 def sim_with(positions, dim, domain, spacing=0.05, velocities=None):
@@ -47,7 +47,7 @@ def test_grid_equals_brute_force(dim, case, rng):
 @pytest.mark.parametrize("reach", [1.5, 2.0, 2.5])
 def test_lists_wider_than_a_cell_equal_brute_force(dim, reach, rng):
     """A radius of several cells (surface tension's lists reach 2h) scans far enough."""
-    from engine.components import CellGrid
+    from systems.core.components import CellGrid
     from systems.neighbour_grid import fill_lists
     box = np.array([1.0, 0.6, 0.4][:dim])
     sim = sim_with(CASES["clustered"](rng, box, 400), dim, box)
@@ -93,7 +93,7 @@ def test_reorder_keeps_rows_together(rng):
 
 
 def test_a_box_needing_more_grid_cells_than_int32_holds_is_refused_by_name():
-    """The grid's starts and sort order are int32 (engine.grid.INDEX): a box of more than
+    """The grid's starts and sort order are int32 (systems.core.grid.INDEX): a box of more than
     2³¹ cells gets a clear error, not an overflow in a kernel."""
     with pytest.raises(ValueError, match="grid cells"):
         Simulation(dim=3, domain=(100.0, 100.0, 100.0), spacing=0.005)

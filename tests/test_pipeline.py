@@ -67,7 +67,7 @@ def test_timings_name_every_system_that_ran_and_only_those():
     sim = scenes.dam_break(spacing=0.1)
     sim.step(1 / 60)
     assert list(sim.timings) == SYSTEMS
-    from systems import REGISTRY
+    from systems.registry import REGISTRY
     from engine.schedule import CONSTRAINTS, FORCES, SOURCES
 
     def stage(slot):                                   # effects' systems, slotted by stage
@@ -86,7 +86,7 @@ def test_timings_name_every_system_that_ran_and_only_those():
 
 def run_dam_break(threads, solver):
     previous = numba.get_num_threads()
-    engine.runtime.set_threads(threads)
+    systems.core.runtime.set_threads(threads)
     try:
         sim = scenes.dam_break(spacing=0.05, solver=solver)
         for _ in range(20):
@@ -109,7 +109,7 @@ def test_a_second_scene_compiles_nothing():
     first = scenes.dam_break(spacing=0.1)
     first.step(1 / 60)
     kernels = [obj for mod in (systems.density, systems.pressure_force, systems.viscosity_force,
-                               systems.integrate, systems.collision, engine.grid)
+                               systems.integrate, systems.collision, systems.core.grid)
                for obj in vars(mod).values() if isinstance(obj, numba.core.registry.CPUDispatcher)]
     before = {k: len(k.signatures) for k in kernels}
     second = scenes.pool_at_rest(spacing=0.04, width=1.3)

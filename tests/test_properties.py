@@ -7,7 +7,7 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from engine import Simulation
-from engine.materials import FluidMaterial
+from systems.core.materials import FluidMaterial
 from engine.schedule import SOLVERS
 
 # compiled kernels are cached, but the first examples still compile: no per-example deadline

@@ -6,8 +6,8 @@ import pytest
 
 from conftest import brute_force_pairs
 from engine import Simulation, measures, presets, scenes
-from engine.components import BoundaryParticles, Kernel
-from engine.kernels import constants
+from systems.core.components import BoundaryParticles, Kernel
+from systems.core.kernels import constants
 from engine.reference import dam_break_time_scale, ritter_front_bound
 from engine.schedule import SOLVERS
 

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from engine import Simulation, measures, scenes
-from engine.materials import FluidMaterial
-from engine.components import StepControl
+from systems.core.materials import FluidMaterial
+from systems.core.components import StepControl
 from engine.schedule import SOLVERS
 
 ALL = sorted(SOLVERS)
@@ -136,7 +136,7 @@ def test_viscous_falling_block_and_dam_break(solver, mu):
 
 
 def test_viscosity_solver_is_chosen_by_its_stability_limit():
-    from engine.components import Viscosity
+    from systems.core.components import Viscosity
     from systems.viscosity_implicit import ImplicitViscosity
     for mu, kind in [(1e-3, Viscosity), (1.0, Viscosity), (1e4, ImplicitViscosity)]:
         sim = make("dfsph", 2, material=FluidMaterial("m", 1000.0, mu))

@@ -10,7 +10,7 @@ import pytest
 
 import systems.surface_tension as st
 from engine import Simulation, runtime
-from engine.components import Acceleration, Velocity
+from systems.core.components import Acceleration, Velocity
 from engine.schedule import SOLVERS
 
 

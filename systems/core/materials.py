@@ -51,7 +51,7 @@ def material(spec) -> FluidMaterial:
     if isinstance(spec, str) and spec in MATERIALS:
         return MATERIALS[spec]
     raise ValueError(f"unknown material {spec!r}; known: {sorted(MATERIALS)} "
-                     "(or pass an engine.materials.FluidMaterial)")
+                     "(or pass an systems.core.materials.FluidMaterial)")
 
 
 def pair_viscosity(mu_a, mu_b):

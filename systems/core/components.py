@@ -29,10 +29,10 @@ class Fluid:
 @dataclass(eq=False)
 class Kernel:
     """Smoothing-kernel support ``h`` (metres), the particle ``spacing`` it was chosen for, the
-    density kernel (``density_code`` of engine.kernels.DENSITY_KERNELS, normalised by
+    density kernel (``density_code`` of systems.core.kernels.DENSITY_KERNELS, normalised by
     ``density_constant``) and the 2D/3D constants of the spiky gradient and viscosity
     Laplacian. ``spiky_grad`` is divided by the rest lattice's gradient normalisation
-    ``gradient_normalisation`` (engine.lattice), so the pressure force is exact for a linear
+    ``gradient_normalisation`` (systems.core.lattice), so the pressure force is exact for a linear
     pressure field."""
     h: float
     spacing: float
@@ -186,7 +186,7 @@ class Phase(ParticleArray):
     body's own, ``Simulation(material=...)``), with the per-material tables the kernels read:
     ``rest_density`` ρ0 (kg/m³), ``viscosity`` μ (Pa·s) and ``pair_viscosity`` μ_ab, the
     symmetric viscosity of a pair of particles of materials a and b
-    (engine.materials.pair_viscosity). Only a body that holds more than one material has it;
+    (systems.core.materials.pair_viscosity). Only a body that holds more than one material has it;
     a body without it runs the single-material kernels, unchanged."""
     materials: tuple = ()
     rest_density: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -203,7 +203,7 @@ class CellGrid:
     origin: np.ndarray           # (3,) world position of cell (0,0,0)
     inv_cell: float
     dims: np.ndarray             # (3,) int64 cells per axis (nz = 1 in 2D)
-    start: np.ndarray            # (cells+1,) int32 (engine.grid.INDEX)
+    start: np.ndarray            # (cells+1,) int32 (systems.core.grid.INDEX)
     fill: np.ndarray             # (cells,) int32 scratch for the counting sort
     scratch_cell: np.ndarray     # (capacity,) int32 scratch: each row's cell
     order: np.ndarray            # (capacity,) int32: sorted row k came from row order[k]

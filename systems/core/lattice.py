@@ -19,7 +19,7 @@ def lattice_sites(spacing, h, dim):
 
 def lattice_kernel_sum(spacing: float, h: float, dim: int, density_code: int = 0) -> float:
     """Σ W over an infinite cubic lattice of the given spacing, seen from one site, for the
-    density kernel ``density_code`` (engine.kernels.DENSITY_KERNELS)."""
+    density kernel ``density_code`` (systems.core.kernels.DENSITY_KERNELS)."""
     _, r = lattice_sites(spacing, h, dim)
     r2 = r * r
     if density_code == 0:
