@@ -3,10 +3,11 @@ import esper
 
 from systems.core import checks
 
+from .schedule import FluidProcessor
 from .simulation import Simulation
 
 
-def embed(sim, priority: int = 0):
+def embed(sim: Simulation, priority: int = 0) -> FluidProcessor:
     """Move ``sim``'s fluid into the caller's current esper world, driven by one entry
     processor registered there at ``priority``; returns that processor.
 
@@ -19,12 +20,6 @@ def embed(sim, priority: int = 0):
     target = esper.current_world
     if target == sim._world:
         raise ValueError(f"the simulation already lives in the current world {target!r}")
-    comps = sim.components
-    old = sim._world
     sim.stop_stirring()
-    entity = esper.create_entity(*comps)
-    esper.add_processor(sim._processor, priority)
-    sim._world, sim._entity = target, entity
-    if old in esper.list_worlds():
-        esper.delete_world(old)
+    sim._body.move_into_current_world(sim._processor, priority)
     return sim._processor

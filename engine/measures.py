@@ -14,9 +14,10 @@ from systems.density import compute_density, compute_density_phases
 from systems.neighbour_grid import fill_lists
 
 from .reference import KO_T, KO_Z, dam_break_time_scale
+from .simulation import Simulation
 
 
-def densities_now(sim):
+def densities_now(sim: Simulation) -> np.ndarray:
     """ρ of every particle at its current position (row order of ``sim.positions``),
     recomputed from scratch — ``sim.densities`` holds the values of the last substep's start —
     by the Density system's own kernels: Σⱼ mⱼ W for a body of one material, the number density
@@ -56,7 +57,7 @@ def densities_now(sim):
     return out
 
 
-def compression_pct(densities, rest_density):
+def compression_pct(densities: np.ndarray, rest_density) -> tuple[float, float]:
     """(mean, max) of max(ρ/ρ0 − 1, 0) in percent; ``rest_density`` a number or, for a body of
     several materials, each particle's (``sim.rest_densities``)."""
     if len(densities) == 0:
@@ -65,7 +66,7 @@ def compression_pct(densities, rest_density):
     return 100.0 * float(over.mean()), 100.0 * float(over.max())
 
 
-def volume_change_pct(sim):
+def volume_change_pct(sim: Simulation) -> float:
     """Σ mᵢ/ρᵢ against the volume the same mass fills at rest, Σ mᵢ/ρ0ᵢ (each particle's own
     material's ρ0), in percent (mass itself is conserved exactly: particles are never created
     or lost by the solvers)."""
@@ -76,13 +77,14 @@ def volume_change_pct(sim):
     return 100.0 * (float(np.sum(m / rho)) / float(np.sum(m / sim.rest_densities)) - 1.0)
 
 
-def kinetic_energy(sim):
+def kinetic_energy(sim: Simulation) -> float:
     """½ Σ m v² (J, or J/m in 2D)."""
     v = sim.velocities
     return 0.5 * float(np.sum(sim.masses * np.sum(v * v, axis=1)))
 
 
-def hydrostatic_error_pct(sim, surface_height, band=(0.2, 0.8)):
+def hydrostatic_error_pct(sim: Simulation, surface_height: float,
+                          band: tuple[float, float] = (0.2, 0.8)) -> float:
     """Mean |p − ρ0 g d| / (ρ0 g H) in percent over the particles whose depth d below
     ``surface_height`` (H) lies in the given fraction band (the free-surface and floor layers
     are left out; see the README's limits)."""
@@ -95,7 +97,7 @@ def hydrostatic_error_pct(sim, surface_height, band=(0.2, 0.8)):
     return 100.0 * float(np.mean(np.abs(sim.pressures[keep] - exact))) / (sim.rest_density * g * surface_height)
 
 
-def surge_front(sim, column_width):
+def surge_front(sim: Simulation, column_width: float) -> float:
     """Z = x_front / L, the front being the largest x of the particles within one kernel
     radius of the floor (the surge Koshizuka & Oka filmed; a splash above it is ignored)."""
     p = sim.positions
@@ -104,14 +106,14 @@ def surge_front(sim, column_width):
     return float(p[near, 0].max()) / column_width if np.any(near) else float("nan")
 
 
-def ko_front(T):
+def ko_front(T: float) -> float:
     """Koshizuka & Oka's measured Z at T (linear interpolation; NaN outside their data)."""
     if T < KO_T[0] or T > KO_T[-1]:
         return float("nan")
     return float(np.interp(T, KO_T, KO_Z))
 
 
-def front_error(sim, column_width, g=9.81):
+def front_error(sim: Simulation, column_width: float, g: float = 9.81) -> tuple[float, float]:
     """(T, Z_sim − Z_KO) at the simulation's current time."""
     T = sim.time * dam_break_time_scale(column_width, g)
     return T, surge_front(sim, column_width) - ko_front(T)

@@ -52,7 +52,7 @@ def _parameters(function):
     return [p for p in inspect.signature(function).parameters if p != "self"]
 
 
-def built_in():
+def built_in() -> dict[str, pathlib.Path]:
     """{name: path} of the scene files shipped in engine/scene_files."""
     return {p.stem: p for p in sorted(BUILT_IN.glob("*.toml"))}
 
@@ -120,7 +120,7 @@ def read(path):
     return data
 
 
-def load(path, **overrides):
+def load(path: str | pathlib.Path, **overrides) -> Simulation:
     """Build the Simulation a scene file describes; ``overrides`` replace [simulation] keys."""
     path = pathlib.Path(path)
     data = read(path)

@@ -24,9 +24,10 @@ def _spacing(spacing, particles, extents):
     return s
 
 
-def dam_break(column_width=1.0, column_height=2.0, tank_width=4.0, tank_height=3.0,
-              spacing=0.02, solver=None, dim=2, column_depth=None, tank_depth=None,
-              particles=None, **options):
+def dam_break(column_width: float = 1.0, column_height: float = 2.0, tank_width: float = 4.0,
+              tank_height: float = 3.0, spacing: float = 0.02, solver: str | None = None,
+              dim: int = 2, column_depth: float | None = None, tank_depth: float | None = None,
+              particles: int | None = None, **options) -> Simulation:
     """A water column against the left wall of a tank, released at t = 0 (Koshizuka & Oka
     1996 with the defaults: column 1 × 2 m, tank 4 × 3 m). In 3D the column spans the tank's
     depth (0.64 m unless given). The column starts hydrostatic."""
@@ -41,8 +42,10 @@ def dam_break(column_width=1.0, column_height=2.0, tank_width=4.0, tank_height=3
     return sim
 
 
-def pool_at_rest(width=2.0, depth=1.0, tank_height=None, spacing=0.02, solver=None, dim=2,
-                 tank_depth=None, particles=None, **options):
+def pool_at_rest(width: float = 2.0, depth: float = 1.0, tank_height: float | None = None,
+                 spacing: float = 0.02, solver: str | None = None, dim: int = 2,
+                 tank_depth: float | None = None, particles: int | None = None,
+                 **options) -> Simulation:
     """A tank of still water ``depth`` deep, filled wall to wall and initialised hydrostatic
     (p = ρ0 g depth), so it stays at rest. In 3D the tank is ``tank_depth`` (default: width/2)
     deep along z."""
@@ -62,8 +65,10 @@ def pool_at_rest(width=2.0, depth=1.0, tank_height=None, spacing=0.02, solver=No
     return sim
 
 
-def pool(particles=20000, spacing=0.05, depth_spacings=30, dim=2, preset=None, solver=None,
-         stir=True, stir_speed=2.0, viscosity=False, dtype="float32", **options):
+def pool(particles: int = 20000, spacing: float = 0.05, depth_spacings: int = 30, dim: int = 2,
+         preset: str | None = None, solver: str | None = None, stir: bool = True,
+         stir_speed: float = 2.0, viscosity: bool = False, dtype: str = "float32",
+         **options) -> Simulation:
     """Game-scale water: a wide, shallow tank ``depth_spacings`` particle spacings deep (30 ×
     0.05 m = 1.5 m of water) whose width grows with ``particles`` (in 3D, width and depth along
     z, 2 : 1), filled wall to wall and hydrostatic, twice as high as the water. With ``stir``
@@ -103,12 +108,12 @@ SCENES = {
 }
 
 
-def names():
+def names() -> list[str]:
     """Every scene ``build`` knows by name: the Python builders and the built-in scene files."""
     return sorted(set(SCENES) | set(scene_file.built_in()))
 
 
-def build(name, **overrides) -> Simulation:
+def build(name: str | pathlib.Path, **overrides) -> Simulation:
     """The scene ``name`` built with ``overrides``: a Python builder of SCENES, a built-in scene
     file (engine/scene_files/<name>.toml), or the path of a scene file (engine.scene_file)."""
     if not isinstance(name, (str, pathlib.Path)):

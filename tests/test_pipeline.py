@@ -8,6 +8,13 @@ import numpy as np
 import pytest
 
 import engine
+import systems.collision
+import systems.core.grid
+import systems.core.runtime
+import systems.density
+import systems.integrate
+import systems.pressure_force
+import systems.viscosity_force
 from engine import Simulation, embed, materials, scenes
 from engine.reference import dam_break_time_scale, ritter_front_bound
 from engine.schedule import substep_names
@@ -105,7 +112,6 @@ def test_state_is_bit_identical_with_one_and_two_threads(solver):
 
 
 def test_a_second_scene_compiles_nothing():
-    import systems
     first = scenes.dam_break(spacing=0.1)
     first.step(1 / 60)
     kernels = [obj for mod in (systems.density, systems.pressure_force, systems.viscosity_force,
