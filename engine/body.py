@@ -14,7 +14,7 @@ import numpy as np
 from systems.core import boundary, particles
 from systems.core.components import (Acceleration, BoundaryNeighbours, CellGrid, Density,
                                      Domain, Fluid, FluidNeighbours, Gravity, Kernel, Mass,
-                                     Material, ParticleId, Position, Pressure, StepControl,
+                                     Material, ParticleArray, ParticleId, Position, Pressure, StepControl,
                                      Velocity, Walls)
 from systems.core.grid import INDEX, grid_shape
 from systems.core.kernels import constants, density_constant
@@ -46,7 +46,7 @@ class FluidBody:
         self.lattice_sum = lattice_kernel_sum(spacing, h, dim, s.density_code)
         self.dtype = s.dtype
         f = s.dtype
-        self.arrays = dict(
+        self.arrays: dict[str, ParticleArray] = dict(
             position=Position(np.zeros((0, dim), f)), velocity=Velocity(np.zeros((0, dim), f)),
             mass=Mass(np.zeros(0, f)), ids=ParticleId(np.zeros(0, np.int64)),
             density=Density(np.zeros(0, f)), pressure=Pressure(np.zeros(0, f)),

@@ -25,7 +25,7 @@ class MaterialSet:
         self.spacing = spacing
         self.list = [own]                   # index k: Phase k
         self.masses = [own.rest_density / body.lattice_sum]
-        self.phase = None                   # the Phase component, once a second material comes
+        self.phase: Phase | None = None     # the Phase component, once a second material comes
 
     def resolve(self, material) -> FluidMaterial:
         """The FluidMaterial ``material`` names (None: the body's own), refused with a
@@ -53,13 +53,13 @@ class MaterialSet:
             return self.list.index(fluid), False
         self.list.append(fluid)
         self.masses.append(fluid.rest_density / self.body.lattice_sum)
-        if self.phase is None:
-            self.phase = Phase(np.zeros(self.body.fluid.capacity, np.int32))
-            self.body.arrays["phase"] = self.phase
-            self.body.attach(self.phase)
-        self.phase.materials = tuple(self.list)
-        self.phase.rest_density, self.phase.viscosity, self.phase.pair_viscosity = \
-            materials.tables(self.list)
+        phase = self.phase
+        if phase is None:
+            phase = self.phase = Phase(np.zeros(self.body.fluid.capacity, np.int32))
+            self.body.arrays["phase"] = phase
+            self.body.attach(phase)
+        phase.materials = tuple(self.list)
+        phase.rest_density, phase.viscosity, phase.pair_viscosity = materials.tables(self.list)
         return len(self.list) - 1, True
 
     def ids(self):

@@ -6,6 +6,7 @@ scene's fluid holds about N particles. Any other keyword goes to ``Simulation``.
 """
 import math
 import pathlib
+from collections.abc import Callable
 
 from . import scene_file
 from .simulation import Simulation
@@ -57,6 +58,7 @@ def pool_at_rest(width: float = 2.0, depth: float = 1.0, tank_height: float | No
     cells = max(round(width / spacing), 2)
     width = cells * spacing
     if dim == 3:
+        assert tank_depth is not None       # set above for dim == 3
         tank_depth = max(round(tank_depth / spacing), 2) * spacing
     domain = (width, tank_height) + ((tank_depth,) if dim == 3 else ())
     sim = Simulation(dim=dim, domain=domain, spacing=spacing, solver=solver, **options)
@@ -85,7 +87,7 @@ def pool(particles: int = 20000, spacing: float = 0.05, depth_spacings: int = 30
     columns = math.ceil(particles / depth_spacings)      # lattice columns (2D) or cells (3D)
     if dim == 3:
         across = max(2, round(math.sqrt(columns / 2.0)))
-        extent = (math.ceil(columns / across) * spacing, across * spacing)
+        extent: tuple[float, ...] = (math.ceil(columns / across) * spacing, across * spacing)
     else:
         extent = (columns * spacing,)
     depth = depth_spacings * spacing
@@ -101,7 +103,7 @@ def pool(particles: int = 20000, spacing: float = 0.05, depth_spacings: int = 30
     return sim
 
 
-SCENES = {
+SCENES: dict[str, Callable[..., Simulation]] = {
     "dam_break": dam_break,
     "pool_at_rest": pool_at_rest,
     "pool": pool,

@@ -134,7 +134,7 @@ def substep_names(solver: str) -> list[str]:
     slots = dict(SOLVERS[solver])
     for stage in (SOURCES, FORCES, CONSTRAINTS):
         slots[stage] = tuple(n for n, cls in REGISTRY.items() if getattr(cls, "stage", None) == stage)
-    names = []
+    names: list[str] = []
     for name in SUBSTEP:
         names.extend(slots.get(name, ()) if name in SLOTS else (name,))
     return names

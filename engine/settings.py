@@ -68,14 +68,14 @@ def resolve(dim, domain, spacing, solver, preset, h, material, gravity, cfl, max
         raise ValueError(f"h ({h} m) must be at least the spacing ({spacing} m)")
     if np.any(box < 2.0 * spacing):
         raise ValueError(f"domain {box.tolist()} is smaller than two spacings ({spacing} m)")
-    chosen = {}
+    chosen: dict[str, Any] = {}
     if preset is not None:
         chosen = dict(PRESETS[checks.choice("preset", preset, PRESETS)])
     solver = solver if solver is not None else chosen.get("solver", "wcsph")
     checks.choice("solver", solver, SOLVERS)
     if chosen.get("solver", solver) != solver:   # another solver: the preset's knobs don't apply
         chosen = {}
-    defaults = dict(SOLVER_DEFAULTS[solver], **{k: v for k, v in chosen.items() if k != "solver"})
+    defaults: dict[str, Any] = dict(SOLVER_DEFAULTS[solver], **{k: v for k, v in chosen.items() if k != "solver"})
     cfl = defaults["cfl"] if cfl is None else cfl
     max_substeps = defaults["max_substeps"] if max_substeps is None else max_substeps
     max_dt = defaults["max_dt"] if max_dt is None else checks.number("max_dt", max_dt, positive=True)

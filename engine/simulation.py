@@ -86,7 +86,7 @@ class Simulation:
                  max_dt=None, state_equation="linear", sound_speed=None,
                  artificial_viscosity=0.02, restitution=0.0, friction=0.0,
                  density_kernel="spiky", solver_options=None, xsph=None, capacity=0,
-                 viscosity_solver="auto", dtype="float64", viscosity=True):
+                 viscosity_solver="auto", dtype="float64", viscosity=True) -> None:
         s: Settings = resolve(dim, domain, spacing, solver, preset, h, material, gravity, cfl,
                               max_substeps, max_dt, state_equation, sound_speed,
                               artificial_viscosity, restitution, friction, density_kernel,
