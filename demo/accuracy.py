@@ -27,6 +27,9 @@ import time
 
 import numpy as np
 
+from demo.progress import Progress
+from engine import measures, scenes
+
 COLUMNS = ["scene", "solver", "preset", "cfl", "tolerance_pct", "iterations", "particles",
            "mean_density_error_pct", "max_density_error_pct", "front_error",
            "hydrostatic_error_pct", "kinetic_energy_ratio", "volume_change_pct",
@@ -60,7 +63,6 @@ def parse_args(argv=None):
 
 
 def build(scene, solver, preset, cfl, options, particles):
-    from engine import scenes
     kwargs = dict(particles=particles)
     if preset != "-":
         kwargs["preset"] = preset
@@ -75,7 +77,6 @@ def build(scene, solver, preset, cfl, options, particles):
 
 def measure(scene, solver, preset, cfl, options, particles, seconds):
     """Run one setting; returns a CSV row (dict)."""
-    from engine import measures
     sim = build(scene, solver, preset, cfl, options, particles)
     rho0 = sim.rest_density
     means, maxima, fronts, hydro = [], [], [], []
@@ -134,7 +135,7 @@ def fmt(v, digits=3):
 
 def write_markdown(rows, path):
     head = ("| scene | solver | preset | CFL | tol % / iters | N | mean ρ err % | max ρ err % | "
-            "front err | hydro err % | substeps/frame | ms/frame | wall s / sim s |")
+            "front err | hydro err % | substeps/frame (mean) | ms/frame (mean) | wall s / sim s |")
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for r in rows:
         knob = r["tolerance_pct"] if r["solver"] == "dfsph" else r["iterations"]
@@ -185,7 +186,7 @@ def plot(rows, path):
         ax.set_yscale("log")
         ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.xaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
-        ax.set_xlabel("ms per 1/60 s frame (this machine, 2 threads)")
+        ax.set_xlabel("mean ms per 1/60 s frame (this machine, 2 threads)")
         ax.set_ylabel("mean density error % (compression)")
         ax.set_title(f"{scene.replace('_', ' ')}")
         ax.grid(True, which="both", alpha=0.3)
@@ -198,7 +199,6 @@ def plot(rows, path):
 
 def main(argv=None):
     args = parse_args(argv)
-    from demo.progress import Progress
     sizes = args.particles or ([1000] if args.quick else [1000, 5000, 20000])
     seconds = {"dam_break": 0.6 if args.quick else 1.0, "pool_at_rest": 1.0 if args.quick else 2.0}
     runs = [(scene, *setting, n) for n in sizes for scene in ("dam_break", "pool_at_rest")

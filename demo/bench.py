@@ -1,33 +1,40 @@
 """Benchmark: wall time per frame and per particle-substep of a scene, per system, beside the
-machine's ceiling (shared/tools/limit_probe.py) measured in the same run.
+machine's ceiling (../shared/tools/limit_probe.py) measured in the same run.
+
+Modes (one per run):
 
     python -m demo.bench --scene dam_break --particles 20000 --frames 60 [--dim 3] [--json]
     python -m demo.bench --wait-policy both      # the same run under each OpenMP wait policy
     python -m demo.bench --render --particles 20000   # the metaball renderer at 1280×720
-    python -m demo.bench --targets               # the six speed figures (demo/bench_targets.py)
+    python -m demo.bench --targets [--quick]     # the six speed figures (demo/bench_targets.py)
     python -m demo.bench --effects               # what each effect costs (demo/bench_effects.py)
+    python -m demo.bench --drops [--rows 1,11]   # surface-tension drop periods vs Lamb's
+                                                 # (demo/bench_drops.py)
 
 Kernel compilation (or the numba cache load) happens in a warm-up run on a small scene first
 and is reported as ``compile_s``, excluded from every other figure.
 """
 import argparse
-import contextlib
-import importlib.util
-import io
 import json
 import os
-import pathlib
-import re
 import statistics
 import subprocess
 import sys
 import time
 
-PROBE = pathlib.Path(__file__).resolve().parents[1].parent / "shared" / "tools" / "limit_probe.py"
+from demo.probes import LIMIT_PROBE, limit_probe_ns
+from demo.progress import Progress
+
+# The engine (and the mode modules, which import it) are imported inside the functions that
+# run a benchmark, not here: importing the engine sets the OpenMP environment (systems/core/
+# runtime.py), and main() must first re-run itself under another --wait-policy with the
+# environment untouched; --help stays quick too.
+PROBE = LIMIT_PROBE
 
 
 def parse_args(argv=None):
-    p = argparse.ArgumentParser(prog="python -m demo.bench", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m demo.bench", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scene", default="dam_break", help="a key of engine.scenes.SCENES")
     p.add_argument("--particles", type=int, default=20000, help="about this many particles")
     p.add_argument("--frames", type=int, default=60, help="1/60 s frames to time")
@@ -46,7 +53,15 @@ def parse_args(argv=None):
                    help="the six speed figures of the game-scale pool (demo/bench_targets.py)")
     p.add_argument("--quick", action="store_true", help="with --targets: small sizes only")
     p.add_argument("--effects", action="store_true",
-                   help="time a base scene and each effect added to it (demo/bench_effects.py)")
+                   help="time a base scene and each effect added to it (demo/bench_effects.py;"
+                   " --particles defaults to 5000 there)")
+    p.add_argument("--drops", action="store_true",
+                   help="the surface-tension drop periods beside Lamb's, 2D and 3D "
+                   "(demo/bench_drops.py)")
+    p.add_argument("--rows", default=None,
+                   help="with --drops: the table's rows to run, by number, e.g. 1,4 or 1-3,11 "
+                   "(default: all 13, 10-15 min on the 2-core machine unshared; 1-11 about 2 min;"
+                   " the rows are listed in demo/bench_drops.py)")
     return p.parse_args(argv)
 
 
@@ -60,69 +75,38 @@ def warm_up(dim, solver):
     return time.perf_counter() - t0
 
 
-def load_probe(path=None):
-    """The limit probe as a module, or None where it is not found."""
-    path = str(PROBE) if path is None else path
-    if not path or not os.path.exists(path):
-        return None
-    spec = importlib.util.spec_from_file_location("limit_probe", path)
-    module = importlib.util.module_from_spec(spec)
-    # registered, so numba's cache records a module it can import again (unregistered, the
-    # cache names "<dynamic>" and the next run fails to load it)
-    sys.modules.setdefault("limit_probe", module)
-    spec.loader.exec_module(module)
-    return module
-
-
-def probe(path, n):
-    """ns per particle per substep of the limit probe at about n particles (float64): the
-    median of three runs (the machine is shared and noisy)."""
-    module = load_probe(path)
-    if module is None:
-        return None
-    import numpy as np
-    out = io.StringIO()
-    with contextlib.redirect_stdout(out):
-        for _ in range(4):                  # the first compiles or loads its cache
-            module.run(n, np.float64)
-    found = [float(x) for x in re.findall(r"ns/particle/step\s+([\d.]+)", out.getvalue())]
-    return statistics.median(found[1:]) if len(found) > 1 else None
-
-
 def run(args):
-    import numba
-
-    from demo.progress import Progress
     from engine import runtime, scenes
     if args.threads:
         runtime.set_threads(args.threads)
     compile_s = warm_up(args.dim, args.solver)
     sim = scenes.build(args.scene, particles=args.particles, dim=args.dim, solver=args.solver)
     sim.step(1 / 60)                         # first frame: lists sized, caches warm
-    frame_ms, substeps, per_system = [], 0, {}
+    frame_ms, substeps, simulated, per_system = [], 0, 0.0, {}
     bar = Progress(args.frames, f"{args.scene} {sim.count} particles")
     for k in range(args.frames):
         t0 = time.perf_counter()
         info = sim.step(1 / 60)
         frame_ms.append(1e3 * (time.perf_counter() - t0))
         substeps += info.substeps
+        simulated += info.simulated          # < 1/60 s in slow motion
         for name, ms in sim.timings.items():
             per_system[name] = per_system.get(name, 0.0) + ms
         bar.update(k + 1, f"{frame_ms[-1]:.0f} ms/frame")
     bar.close()
     total_ms = sum(frame_ms)
     ns = 1e6 * total_ms / (substeps * sim.count)
-    probe_ns = probe(args.probe, sim.count) if args.dim == 2 else None
+    probe_ns = limit_probe_ns(args.probe, sim.count) if args.dim == 2 else None
     return {
         "scene": args.scene, "solver": args.solver, "dim": args.dim, "particles": sim.count,
-        "frames": args.frames, "threads": numba.get_num_threads(),
-        "wait_policy": runtime.wait_policy(),
+        "frames": args.frames, **runtime.threading_report(),
         "substeps_per_frame": substeps / args.frames,
         "ms_per_frame": total_ms / args.frames,
         "ms_per_frame_median": statistics.median(frame_ms),
         "ns_per_particle_substep": ns,
-        "wall_s_per_sim_s": total_ms / 1e3 / sim.last_step.simulated / args.frames
-        if sim.last_step.simulated else None,
+        "simulated_s": simulated,
+        # total wall time over total simulated time of the measured frames (slow motion counts)
+        "wall_s_per_sim_s": total_ms / 1e3 / simulated if simulated else None,
         "systems_ms": {k: v / args.frames for k, v in per_system.items()},
         "systems_ns_per_particle_substep": {k: 1e6 * v / (substeps * sim.count)
                                             for k, v in per_system.items()},
@@ -164,50 +148,72 @@ def run_render(args):
 
 
 def report(r):
+    policy = r["wait_policy_in_force"] or f"unreadable (requested {r['wait_policy_requested']})"
     print(f"{r['scene']} ({r['solver']}, {r['dim']}D): {r['particles']} particles, "
-          f"{r['threads']} threads, OpenMP wait policy {r['wait_policy']}")
+          f"{r['threads']} threads, numba layer {r['threading_layer']}, OpenMP wait policy "
+          f"in force {policy}")
     print(f"  compile/cache load  {r['compile_s']:.2f} s (excluded below)")
-    print(f"  substeps per frame  {r['substeps_per_frame']:.1f}")
-    print(f"  ms per 1/60 s frame {r['ms_per_frame']:.1f} (median {r['ms_per_frame_median']:.1f})"
-          f"  -> {r['wall_s_per_sim_s']:.1f} s wall per simulated s")
-    print(f"  ns per particle per substep {r['ns_per_particle_substep']:.1f}")
+    print(f"  substeps per frame (mean)  {r['substeps_per_frame']:.1f}")
+    print(f"  ms per 1/60 s frame: mean {r['ms_per_frame']:.1f}, median "
+          f"{r['ms_per_frame_median']:.1f}")
+    if r["wall_s_per_sim_s"]:
+        print(f"  wall s per simulated s (total wall / total simulated over {r['frames']} frames,"
+              f" {r['simulated_s']:.2f} s simulated)  {r['wall_s_per_sim_s']:.2f}")
+    print(f"  ns per particle per substep (total wall / particle-substeps, a mean) "
+          f"{r['ns_per_particle_substep']:.1f}")
     if r["probe_ns_per_particle_substep"]:
-        print(f"  limit probe (same N, same run) {r['probe_ns_per_particle_substep']:.1f} ns"
-              f"  -> ratio {r['ratio_to_probe']:.2f}")
-    print("  per system (ms per frame, ns per particle per substep):")
+        print(f"  limit probe, ns per particle per substep (same N, same run; median of 3) "
+              f"{r['probe_ns_per_particle_substep']:.1f}  -> ratio {r['ratio_to_probe']:.2f}")
+    print("  per system (mean ms per frame, mean ns per particle per substep):")
     for name, ms in r["systems_ms"].items():
         print(f"    {name:18s} {ms:8.2f} {r['systems_ns_per_particle_substep'][name]:8.1f}")
 
 
 def compare_policies(argv):
     """Run the benchmark once per wait policy, each in a fresh process (the policy is read
-    when libgomp starts), and print them side by side."""
+    when libgomp starts), and print them side by side: the policy requested, the one the
+    OpenMP runtime reports in force."""
     rows = []
     for policy in ("default", "active", "passive"):
         env = dict(os.environ, FLOT_OMP_WAIT_POLICY=policy)
         env.pop("OMP_WAIT_POLICY", None)
         cmd = [sys.executable, "-m", "demo.bench", *argv, "--json"]
         out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True).stdout
-        rows.append(json.loads(out))
-    print("policy    ms/frame  median  ns/particle/substep  ratio_to_probe")
+        rows.append(dict(json.loads(out), requested=policy))
+    print("wait policy requested / in force   mean ms/frame  median ms/frame  "
+          "ns/particle/substep (mean)  ratio to probe")
     for r in rows:
         ratio = f"{r['ratio_to_probe']:.2f}" if r["ratio_to_probe"] else "-"
-        print(f"{r['wait_policy']:8s} {r['ms_per_frame']:9.1f} {r['ms_per_frame_median']:7.1f} "
-              f"{r['ns_per_particle_substep']:20.1f} {ratio:>14s}")
+        label = f"{r['requested']} / {r['wait_policy_in_force'] or 'unreadable'}"
+        print(f"{label:33s} {r['ms_per_frame']:14.1f} {r['ms_per_frame_median']:16.1f} "
+              f"{r['ns_per_particle_substep']:27.1f} {ratio:>15s}")
     return rows
+
+
+def _policy_in_environment(policy):
+    """Whether this process's environment already asks for ``policy`` (then no re-run)."""
+    omp = os.environ.get("OMP_WAIT_POLICY", "").strip().lower()
+    return (os.environ.get("FLOT_OMP_WAIT_POLICY", "default") == policy
+            and omp == ("" if policy == "default" else policy))
+
+
+def _print_now(line):
+    print(line, flush=True)
 
 
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     args = parse_args(argv)
     if args.wait_policy == "both":
-        rest = [a for a in argv if a not in ("--wait-policy", "both", "--json")]
+        rest = [a for a in argv if a not in ("--wait-policy", "both", "--json",
+                                             "--wait-policy=both")]
         rows = compare_policies(rest)
         if args.json:
             print(json.dumps(rows))
         return
-    if args.wait_policy and os.environ.get("FLOT_OMP_WAIT_POLICY", "default") != args.wait_policy:
+    if args.wait_policy and not _policy_in_environment(args.wait_policy):
         env = dict(os.environ, FLOT_OMP_WAIT_POLICY=args.wait_policy)
+        env.pop("OMP_WAIT_POLICY", None)         # else it would win over FLOT_OMP_WAIT_POLICY
         sys.exit(subprocess.call([sys.executable, "-m", "demo.bench", *argv], env=env))
     if args.targets:
         from demo.bench_targets import print_targets, run_targets
@@ -226,6 +232,16 @@ def main(argv=None):
             print(json.dumps(rows))
         else:
             print_table(rows, particles, args.frames)
+        return
+    if args.drops:
+        from demo.bench_drops import drops_table, parse_rows
+        try:
+            numbers = parse_rows(args.rows)
+        except ValueError as error:
+            sys.exit(str(error))
+        rows, compile_s, total = drops_table(numbers, out=None if args.json else _print_now)
+        if args.json:
+            print(json.dumps(dict(rows=rows, compile_s=compile_s, total_s=total)))
         return
     if args.render:
         result = run_render(args)

@@ -1,15 +1,19 @@
 """``python -m demo.bench --effects``: what each effect costs.
 
 A base scene — a tank of water, 2D, the ``balanced`` preset, no effects at all — is timed,
-then the same scene with one effect added at a time. Each row: ms per 1/60 s frame (median),
-the difference to the base, the ms spent in the effect's own systems, and substeps per frame
-(an effect can change the step: explicit viscosity's limit, a fast jet's CFL). Substeps are
-what the difference mostly is, so they are printed beside it.
+then the same scene with one effect added at a time. Each row, over the timed frames: the
+median ms per 1/60 s frame, its difference to the base's median, the median ms per frame spent
+in the effect's own systems (both medians: the machine is shared and a mean takes in every
+stall), and the mean substeps per frame (an effect can change the step: explicit viscosity's
+limit, a fast jet's CFL). Substeps are what the difference mostly is, so they are printed
+beside it.
 """
 import statistics
 import time
 
 from engine import Simulation
+from systems.registry import EFFECTS, REGISTRY
+
 
 def cases(width, height, s):
     """(label, effect name, parameters) for a tank width × height filled to a third, spacing s."""
@@ -39,20 +43,19 @@ def time_scene(particles, frames, effect, params, solver_preset="balanced"):
         sim.add_effect(effect, **params)
     for _ in range(10):                       # compile / settle
         sim.step(1 / 60)
-    frame_ms, substeps, own = [], 0, 0.0
+    frame_ms, own_ms, substeps = [], [], 0
     systems = _own_systems(effect)
     for _ in range(frames):
         t0 = time.perf_counter()
         info = sim.step(1 / 60)
         frame_ms.append(1e3 * (time.perf_counter() - t0))
         substeps += info.substeps
-        own += sum(ms for name, ms in sim.timings.items() if name in systems)
-    return dict(ms=statistics.median(frame_ms), own=own / frames, substeps=substeps / frames,
-                particles=sim.count)
+        own_ms.append(sum(ms for name, ms in sim.timings.items() if name in systems))
+    return dict(ms=statistics.median(frame_ms), own=statistics.median(own_ms),
+                substeps=substeps / frames, particles=sim.count)
 
 
 def _own_systems(effect):
-    from systems.registry import EFFECTS, REGISTRY
     if effect is None:
         return set()
     if effect == "viscosity":
@@ -73,8 +76,9 @@ def effects_table(particles=5000, frames=60):
 
 def print_table(rows, particles, frames):
     print(f"effects on a 2D tank of ~{particles} particles (balanced preset), "
-          f"median of {frames} frames at 1/60 s")
-    print("| effect | ms per frame | Δ vs base | ms in its systems | substeps per frame | particles |")
+          f"{frames} frames of 1/60 s: medians over the frames, substeps a mean")
+    print("| effect | ms per frame (median) | Δ vs base (ms, medians) | ms per frame in its systems "
+          "(median) | substeps per frame (mean) | particles |")
     print("|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['effect']} | {r['ms']:.2f} | {r['delta']:+.2f} | {r['own']:.2f} | "

@@ -6,7 +6,8 @@
     3. ns per particle per substep from 1,000 to 1,000,000 particles in 2D and to 300,000 in 3D
        (``pool``, fast preset, stirred): flat within 25 % from 10,000 up?
     4. every neighbour pass — grid build, density, each solver pass, XSPH, viscosity — in ns per
-       particle per pass, beside the matching pass of shared/tools/limit_probe.py at the same N.
+       particle per pass, beside the matching pass of ../shared/tools/limit_probe.py at the same N
+       (loaded through demo/probes.py).
     5. the first frame of a fresh process (import, scene, one step, one render), with an empty
        numba cache and with a warm one.
     6. bytes per particle at 1,000,000 particles in 2D: (peak RSS − RSS once the kernels are
@@ -22,6 +23,8 @@ import subprocess
 import sys
 import tempfile
 import time
+
+from demo.probes import load_probe
 
 TARGETS = dict(frame_20k_ms=16.7, frame_50k_ms=33.3, density_error_pct=3.0, flatness=1.25,
                probe_ratio=1.3, cold_s=10.0, warm_s=1.5, bytes_per_particle=256.0)
@@ -232,7 +235,6 @@ def solver_passes(sim):
 
 def run_targets(quick=False, frames=600, probe_path=None):
     """Every figure, as one dict."""
-    from demo.bench import load_probe
     small = quick
     r = {}
     r["game_20k"] = game_frames(2000 if small else 20000, 30 if small else frames)
@@ -264,14 +266,15 @@ def print_targets(r):
         return "met" if ok else "NOT met"
     print("Flot speed figures (python -m demo.bench --targets), fast preset, 1280x720 render")
     for label, row, target in (("1.", g, t["frame_20k_ms"]), ("2.", h, t["frame_50k_ms"])):
-        print(f"{label} pool {row['particles']} particles, {row['substeps_per_frame']:.1f} substeps/frame:"
+        print(f"{label} pool {row['particles']} particles, {row['substeps_per_frame']:.1f} substeps/frame (mean):"
               f" sim {row['sim_ms']:.1f} + render {row['render_ms']:.1f} = {row['frame_ms']:.1f} ms"
               f" per frame (median of {row['frames']}), target <= {target} ms: "
-              f"{verdict(row['frame_ms'] <= target)}; mean density error "
+              f"{verdict(row['frame_ms'] <= target)}; mean density error (every 10th frame) "
               f"{row['density_error_pct']:.2f} % (target <= {t['density_error_pct']} %: "
               f"{verdict(row['density_error_pct'] <= t['density_error_pct'])})")
-    print("3. ns per particle per substep (pool, stirred):")
-    print("   dim  particles      ns   top systems (ns)")
+    print("3. ns per particle per substep (pool, stirred; total wall / particle-substeps over the"
+          " frames, a mean):")
+    print("   dim  particles      ns   top systems (ns, same mean)")
     for row in r["flatness"]:
         top = sorted(row["systems"].items(), key=lambda kv: -kv[1])[:4]
         print(f"   {row['dim']}D  {row['particles']:9d} {row['ns']:7.0f}   "
@@ -281,7 +284,8 @@ def print_targets(r):
         if ratio:
             print(f"   {dim}D max/min from 10,000 up: {ratio:.2f} (target <= {t['flatness']}: "
                   f"{verdict(ratio <= t['flatness'])})")
-    print("4. neighbour passes vs the limit probe (ns per particle per pass, same N, same run):")
+    print("4. neighbour passes vs the limit probe (ns per particle per pass, same N, same run; "
+          "ours a mean over the frames, the probe's a median of 10 runs):")
     if r["passes"] is None:
         print("   (limit probe not found: pass --probe PATH)")
     else:
@@ -290,9 +294,11 @@ def print_targets(r):
             print(f"   {name:26s} {ns:7.1f}   probe {kind:8s} {probe_ns:6.1f}   ratio {ratio:.2f}")
         print(f"   worst ratio {worst:.2f} (target <= {t['probe_ratio']}: {verdict(worst <= t['probe_ratio'])})")
     f = r["first_frame"]
-    print(f"5. first frame of a fresh process ({f['particles']} particles, rendered): cold cache "
-          f"{f['cold_s']:.1f} s (target <= {t['cold_s']}: {verdict(f['cold_s'] <= t['cold_s'])}), "
-          f"warm {f['warm_s']:.2f} s (target <= {t['warm_s']}: {verdict(f['warm_s'] <= t['warm_s'])})")
+    cold, warm = f["cold_s"], f["warm_s"]
+    print(f"5. first frame of a fresh process ({f['particles']} particles, rendered; wall s from "
+          f"spawn to exit): cold cache (one run) {cold:.1f} s (target <= {t['cold_s']}: "
+          f"{verdict(cold <= t['cold_s'])}), warm (best of 2) {warm:.2f} s (target <= "
+          f"{t['warm_s']}: {verdict(warm <= t['warm_s'])})")
     m = r["memory"]
     print(f"6. memory at {m['particles']} particles (2D): (peak {m['peak'] / 2**20:.0f} MiB - loaded "
           f"{m['loaded'] / 2**20:.0f} MiB) / N = {m['bytes_per_particle']:.0f} bytes per particle "

@@ -1,0 +1,97 @@
+"""The benchmarks' plumbing, cheaply: the probes load under names of their own, --help lists
+every mode, the drop-period helpers measure what they say, the runtime reports what is in
+force, and wall seconds per simulated second count slow motion."""
+import math
+import subprocess
+import sys
+import types
+
+import numpy as np
+import pytest
+
+from demo import bench, bench_drops, probes
+from engine import runtime
+
+
+def test_each_probe_file_gets_its_own_module_name_and_loads_once(tmp_path):
+    a, b = tmp_path / "limit_probe.py", tmp_path / "other" / "limit_probe.py"
+    c = tmp_path / "cached_pass_probe.py"
+    b.parent.mkdir()
+    for path, value in ((a, 1), (b, 2), (c, 3)):
+        path.write_text(f"VALUE = {value}\n")
+    saved = {k: sys.modules.get(k) for k in ("limit_probe", "cached_pass_probe")}
+    try:
+        for k in saved:
+            sys.modules.pop(k, None)
+        first, second, cached = probes.load_probe(a), probes.load_probe(b), probes.load_probe(c)
+        assert (first.VALUE, second.VALUE, cached.VALUE) == (1, 2, 3)
+        assert first.__name__ == "limit_probe" and cached.__name__ == "cached_pass_probe"
+        assert second.__name__.startswith("limit_probe_") and second.__name__ != first.__name__
+        assert sys.modules[second.__name__] is second
+        assert probes.load_probe(a) is first and probes.load_probe(b) is second
+        assert probes.load_probe(tmp_path / "missing.py") is None and probes.load_probe("") is None
+    finally:
+        for k, module in saved.items():
+            if module is None:
+                sys.modules.pop(k, None)
+            else:
+                sys.modules[k] = module
+        for k in [k for k, m in sys.modules.items() if k.startswith("limit_probe_")]:
+            del sys.modules[k]
+    assert probes.module_name("x/my-probe.v2.py") == "my_probe_v2"
+    assert probes.module_name("2x.py") == "probe_2x"
+
+
+def test_help_lists_every_mode():
+    done = subprocess.run([sys.executable, "-m", "demo.bench", "--help"], capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    for flag in ("--scene", "--wait-policy", "--render", "--targets", "--quick", "--effects",
+                 "--drops", "--rows", "--json"):
+        assert flag in done.stdout, flag
+
+
+def test_lamb_periods_and_the_measured_period_of_a_sine():
+    assert bench_drops.lamb_period(10.0, 0.1, 2) == pytest.approx(
+        2 * math.pi * math.sqrt(1000 * 0.1 ** 3 / (6 * 10.0)))
+    assert bench_drops.lamb_period(10.0, 0.1, 3) == pytest.approx(
+        2 * math.pi * math.sqrt(1000 * 0.1 ** 3 / (8 * 10.0)))
+    t = np.arange(0, 2.4, 1 / 60)                   # three whole periods of 0.8 s
+    assert bench_drops.measured_period(t, 3 + np.cos(2 * math.pi * t / 0.8)) == pytest.approx(
+        0.8, rel=1e-3)
+    with pytest.raises(ValueError, match="crossed"):
+        bench_drops.measured_period(t, t)
+    disc = bench_drops.lattice_ball(0.1, 0.01, 2)
+    assert len(disc) == 315 and np.allclose(disc.mean(0), 0.5, atol=1e-3)
+    assert bench_drops.parse_rows("1-3,11") == [1, 2, 3, 11]
+    assert bench_drops.parse_rows(None) == list(range(1, len(bench_drops.ROWS) + 1))
+    with pytest.raises(ValueError, match="rows"):
+        bench_drops.parse_rows(str(len(bench_drops.ROWS) + 1))
+
+
+def test_the_runtime_reports_the_layer_and_policy_in_force():
+    report = runtime.threading_report()
+    assert report["threading_layer"] in ("omp", "tbb", "workqueue")
+    assert report["wait_policy_requested"] in runtime.WAIT_POLICIES
+    if report["threading_layer"] == "omp" and runtime.openmp_settings():
+        assert report["wait_policy_in_force"] in runtime.WAIT_POLICIES
+    else:
+        assert report["wait_policy_in_force"] is None
+
+
+def test_wall_seconds_per_simulated_second_count_every_frame_in_slow_motion(monkeypatch):
+    """Half the asked-for time simulated each frame: wall / simulated is twice wall / asked."""
+    class Slow:
+        count, timings = 100, {"density": 1.0}
+
+        def step(self, dt):
+            return types.SimpleNamespace(substeps=2, simulated=dt / 2)
+    import engine.scenes
+    monkeypatch.setattr(engine.scenes, "build", lambda *a, **k: Slow())
+    monkeypatch.setattr(bench, "warm_up", lambda dim, solver: 0.0)
+    clock = iter(np.arange(0.0, 100.0, 0.01))
+    monkeypatch.setattr(bench.time, "perf_counter", lambda: float(next(clock)))
+    args = bench.parse_args(["--frames", "6", "--probe", ""])
+    r = bench.run(args)
+    assert r["simulated_s"] == pytest.approx(6 / 120)
+    assert r["wall_s_per_sim_s"] == pytest.approx(6 * 0.01 / (6 / 120))
