@@ -7,10 +7,21 @@ knob passed as well overrides the preset's. ``python -m demo.accuracy`` measures
 preset     solver  settings                                    for
 =========  ======  ==========================================  ===========================
 fast       pbf     4 Jacobi iterations, relaxation 0.15,       game water: cheapest stable
-                   ≤ 2 substeps a frame
-balanced   dfsph   1 % density, 1 % divergence, CFL 0.4        gameplay that needs volume
-accurate   dfsph   0.1 % density, 0.1 % divergence, CFL 0.2    validation, cut-scenes
+                   substeps ≤ 1/120 s, at most 4 a frame
+balanced   dfsph   1 % density, 1 % divergence, CFL 0.4,       gameplay that needs volume
+                   substeps ≤ 1/120 s
+accurate   dfsph   0.1 % density, 0.1 % divergence, CFL 0.2,   validation, cut-scenes
+                   substeps ≤ 1/240 s
 =========  ======  ==========================================  ===========================
+
+What ``fast``'s cap means at 1/60 s frames (measured; tests/test_solvers.py checks the pool
+and the cap): water slower than λ h / max_dt (0.5 × 0.1 m × 120 /s = 6 m/s at the pool's 5 cm
+spacing) takes 2 substeps a frame — the game pool (``scenes.pool``, stirred at 2 m/s) takes 2
+every frame, at 5,000 and at 20,000 particles. Faster water needs more, and a frame that needs
+more than 4 runs in slow motion (engine.schedule): the 5,000-particle dam break (2 cm spacing,
+so the CFL step is 0.5 × 0.04 m / |v|max) takes 3.6 a frame over its first 60 frames, 4 and
+slow motion in every frame from the 18th on (its surge at 5–12 m/s), so those 60 frames
+simulate 0.74 s and the next 60 only 0.44 s.
 """
 
 PRESETS = {

@@ -1,5 +1,7 @@
 """Effects and scene files: a scene simulates only the effects it asks for; each effect does
 what it says; scene files are checked key by key."""
+import json
+
 import numpy as np
 import pytest
 
@@ -54,10 +56,50 @@ def test_an_effect_the_scene_does_not_ask_for_does_no_work(tmp_path, monkeypatch
     assert calls and "viscosity_force" in wet.timings and wet.effects == ["viscosity"]
 
 
-def test_every_effect_names_its_system_and_attaches_from_a_scene_file(tmp_path):
-    assert set(EFFECTS) >= {"viscosity", "emitter", "drain", "gravity", "stir"}
-    for name, cls in EFFECTS.items():
-        assert REGISTRY[cls.name] is cls and callable(cls.attach)
+# one [effects.<name>] table per effect, for the BASE scene; an effect added later needs one
+EFFECT_TABLES = {
+    "viscosity": {},
+    "stir": dict(position=[0.25, 0.25], strength=10.0),
+    "sweep": dict(points=[[0.1, 0.25], [0.4, 0.25]], speed=1.0, radius=0.15),
+    "emitter": dict(position=[0.75, 0.8], direction=[0.0, -1.0], speed=1.0),
+    "drain": dict(lo=[0.0, 0.0], hi=[0.2, 0.2]),
+    "gravity": dict(vector=[2.0, -9.81], turn=0.5),
+    "obstacle": dict(shape="circle", centre=[0.5, 0.25], radius=0.15),
+    "surface_tension": dict(sigma=5.0),
+}
+
+
+def toml_table(name, params):
+    """``params`` as an [effects.<name>] table (JSON's numbers, strings and arrays are TOML's)."""
+    return f"\n[effects.{name}]\n" + "".join(f"{k} = {json.dumps(v)}\n" for k, v in params.items())
+
+
+def test_every_effect_has_a_scene_file_table_here():
+    assert set(EFFECT_TABLES) == set(EFFECTS)
+
+
+@pytest.mark.parametrize("name", sorted(EFFECTS))
+def test_every_effect_names_its_system_and_attaches_from_a_scene_file(tmp_path, name):
+    """The effect's table in a scene file attaches it: the scene lists it, its system runs
+    (and does not without the table), and three frames give the state bit for bit that
+    ``add_effect(name, **table)`` on the same scene built in code gives."""
+    cls = EFFECTS[name]
+    assert REGISTRY[cls.name] is cls and callable(cls.attach)
+    params = EFFECT_TABLES[name]
+    from_file = load(write(tmp_path, BASE + toml_table(name, params)))
+    dry = load(write(tmp_path, BASE, "dry.toml"))
+    in_code = Simulation(dim=2, domain=(1.0, 1.0), spacing=0.05, solver="dfsph", viscosity=False)
+    in_code.add_block((0.0, 0.0), (0.5, 0.5))
+    in_code.add_effect(name, **params)
+    assert from_file.effects == in_code.effects == [name] and dry.effects == []
+    for sim in (from_file, dry, in_code):
+        for _ in range(3):
+            sim.step(1 / 60)
+    assert cls.name in from_file.timings and cls.name not in dry.timings
+    assert from_file.count == in_code.count
+    for state in ("positions", "velocities", "ids", "gravity"):
+        assert np.array_equal(getattr(from_file, state), getattr(in_code, state)), state
+    assert not np.array_equal(from_file.positions, dry.positions)     # and it did something
 
 
 def test_the_emitter_delivers_its_rate_and_the_drain_removes_what_enters(tmp_path):
@@ -121,14 +163,17 @@ BAD = [
     (BASE + "\n[effects.drain]\nlo = [0.5, 0.5]\nhi = [0.1, 0.1]\n", "[effects.drain]: drain hi"),
     (BASE + "\n[effects.emitter]\nposition = [5.0, 5.0]\n", "[effects.emitter]: emitter position"),
     ("[simulation\n", "not valid TOML"),
-    ("block = [1]\n" + BASE.replace("[[block]]\nlo = [0.0, 0.0]\nhi = [0.5, 0.5]\n", ""), "[[block]] #1 must be a table"),
+    ("block = [1]\n" + BASE.replace("[[block]]\nlo = [0.0, 0.0]\nhi = [0.5, 0.5]\n", ""),
+     "[[block]] #1 must be a table"),
     ("effects = 3\n" + BASE, "[effects] must be a table"),
     (BASE.replace("[[block]]", "[scene]\nname = 1\n\n[[block]]"), "[scene] name must be a string"),
     (BASE.replace("[[block]]", "[scene]\ntitle = 'x'\n\n[[block]]"), "[scene] unknown key 'title'"),
     (BASE.replace("lo = [0.0, 0.0]", 'lo = "ab"'), "[[block]] #1 lo must be a list of numbers"),
     (BASE + "\n[effects.emitter]\nposition = [0.5, 0.8]\non = 'no'\n", "on must be True or False"),
-    (BASE + "\n[effects.obstacle]\nshape = 'polygon'\npoints = [[0.6, 0.6], [0.6, 0.6], [0.61, 0.61]]\n", "3 distinct points"),
-    (BASE + "\n[effects.obstacle]\nshape = 'circle'\ncentre = [0.7, 0.7]\nradius = 0.02\n", "thinner than the kernel radius"),
+    (BASE + "\n[effects.obstacle]\nshape = 'polygon'\npoints = [[0.6, 0.6], [0.6, 0.6], [0.61, 0.61]]\n",
+     "3 distinct points"),
+    (BASE + "\n[effects.obstacle]\nshape = 'circle'\ncentre = [0.7, 0.7]\nradius = 0.02\n",
+     "thinner than the kernel radius"),
 ]
 
 

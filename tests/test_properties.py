@@ -3,6 +3,7 @@ finite and inside their domain, for every solver, dimension and precision, and b
 refused without changing anything."""
 import math
 
+import esper
 import numpy as np
 from hypothesis import HealthCheck, given, settings, strategies as st
 
@@ -23,7 +24,7 @@ def scenes(draw):
     if dim == 3:
         box[2] = draw(st.floats(4 * spacing, 6 * spacing))
     lo = [draw(st.floats(-0.2, 0.5)) * b for b in box]
-    hi = [l + draw(st.floats(3 * spacing, 0.8 * b)) for l, b in zip(lo, box)]
+    hi = [a + draw(st.floats(3 * spacing, 0.8 * b)) for a, b in zip(lo, box)]
     return dict(
         dim=dim, domain=tuple(box), spacing=spacing,
         solver=draw(st.sampled_from(sorted(SOLVERS))),
@@ -57,20 +58,45 @@ def test_random_scenes_stay_finite_and_inside(scene):
         assert sim.count == count
 
 
+def small_pool():
+    sim = Simulation(domain=(1.0, 1.0), spacing=0.05, solver="pbf")
+    sim.add_block((0.0, 0.0), (0.4, 0.4))
+    return sim
+
+
+def state(sim):
+    """Everything a refused call could have touched: the particles, the clock, the frame time
+    carried over, the stirrer, and esper's worlds (a refused Simulation must leave none)."""
+    return (sim.positions.tobytes(), sim.velocities.tobytes(), sim.time, sim.processor.carried,
+            sim.last_step, sim.stirrer, esper.current_world, sorted(esper.list_worlds()))
+
+
 @PROPERTY
 @given(st.one_of(st.just(math.nan), st.just(math.inf), st.floats(-1e3, 0.0)),
-       st.sampled_from(["spacing", "h", "frame_dt", "max_dt"]))
-def test_non_positive_or_non_finite_sizes_are_refused(value, name):
-    sim = Simulation(domain=(1.0, 1.0), spacing=0.05)
-    sim.add_block((0.0, 0.0), (0.4, 0.4))
-    before = sim.positions.tobytes(), sim.time
+       st.sampled_from(["spacing", "h", "max_dt", "frame_dt", "radius", "strength"]))
+def test_non_positive_or_non_finite_sizes_are_refused_and_leave_the_simulation_as_it_was(value, name):
+    """A bad size given to a new Simulation (spacing, h, max_dt), to a frame (frame_dt) or to
+    the stirrer (radius, strength) raises an error that names it; the simulation already
+    there is as it was — nothing carried into its next frame, no stirrer, no world added or
+    switched to — and its next frame is bit for bit that of a twin that never saw the call."""
+    sim, twin = small_pool(), small_pool()
+    for s in (sim, twin):
+        s.step(1 / 60)
+    before = state(sim)
     try:
         if name == "frame_dt":
             sim.step(value)
+        elif name in ("radius", "strength"):
+            sim.stir((0.2, 0.2), **{name: value})
         else:
             Simulation(domain=(1.0, 1.0), **{"spacing": 0.05, name: value})
     except (ValueError, TypeError) as error:
         assert name in str(error)
     else:
         raise AssertionError(f"{name}={value} was accepted")
-    assert (sim.positions.tobytes(), sim.time) == before
+    assert state(sim) == before
+    for s in (sim, twin):
+        s.step(1 / 60)
+    assert sim.positions.tobytes() == twin.positions.tobytes() and sim.time == twin.time
+    for s in (sim, twin):
+        s.close()

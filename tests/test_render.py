@@ -106,12 +106,33 @@ def test_camera_round_trips_and_fits_the_domain():
     np.testing.assert_allclose(camera.to_world(*camera.to_screen([[1.5, 2.5]])[0]), [1.5, 2.5])
 
 
-def test_other_pixel_formats_and_empty_input_work():
-    surface = pygame.Surface((100, 80), depth=16)
+@pytest.mark.parametrize("depth", [16, 24, 32])
+def test_empty_input_leaves_the_background_and_a_block_colours_its_place_in_any_format(depth):
+    """On a 16-, 24- or 32-bit surface (the first two drawn through a 32-bit copy): no
+    particles change no pixel, before or after a draw with particles (nothing left over from
+    it); a block of particles colours every pixel inside its outline and none a spacing and a
+    field cell beyond it."""
+    size = (200, 150)
+    surface = pygame.Surface(size, depth=depth)
     surface.fill(BG)
-    camera = Camera.fit((0.0, 0.0), (2.0, 1.5), (100, 80))
-    r = MetaballRenderer()
-    r.draw(surface, np.zeros((0, 2)), np.zeros((0, 2)), camera, 0.05)
-    pts = block((0.5, 0.3), (1.4, 0.9), 0.05)
-    r.draw(surface, pts, np.zeros_like(pts), camera, 0.05)
-    assert surface.get_at(tuple(camera.to_screen([[0.95, 0.6]])[0].astype(int)))[:3] != BG
+    background = pygame.surfarray.array3d(surface)
+    camera = Camera.fit((0.0, 0.0), (2.0, 1.5), size, margin=0)
+    renderer = MetaballRenderer()
+    nothing = np.zeros((0, 2))
+    renderer.draw(surface, nothing, nothing, camera, 0.05)
+    assert np.array_equal(pygame.surfarray.array3d(surface), background)
+    lo, hi = (0.5, 0.3), (1.4, 0.9)
+    pts = block(lo, hi, 0.05)
+    renderer.draw(surface, pts, np.zeros_like(pts), camera, 0.05)
+    drawn = np.any(pygame.surfarray.array3d(surface) != background, axis=2)
+    rect = camera.rect(lo, hi)
+    s_px = int(np.ceil(0.05 * camera.scale))
+    inner = rect.inflate(-2 * s_px, -2 * s_px)                  # corners are rounded
+    assert drawn[inner.left:inner.right, inner.top:inner.bottom].all()
+    reach = s_px + renderer.cell + 2
+    outer = rect.inflate(2 * reach, 2 * reach)
+    drawn[outer.left:outer.right, outer.top:outer.bottom] = False
+    assert not drawn.any()
+    surface.fill(BG)
+    renderer.draw(surface, nothing, nothing, camera, 0.05)
+    assert np.array_equal(pygame.surfarray.array3d(surface), background)

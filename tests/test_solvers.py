@@ -4,9 +4,8 @@ Ritter's bound, and switching solver changes nothing else. DFSPH and PBF specifi
 import numpy as np
 import pytest
 
-from conftest import brute_force_pairs
-from engine import Simulation, measures, presets, scenes
-from systems.core.components import BoundaryParticles, Kernel
+from engine import Simulation, measures, scenes
+from systems.core.components import BoundaryParticles
 from systems.core.kernels import constants
 from engine.reference import dam_break_time_scale, ritter_front_bound
 from engine.schedule import SOLVERS
@@ -128,10 +127,69 @@ def test_density_error_measure_matches_a_direct_recomputation(solver):
     assert mean == pytest.approx(100 * over.mean()) and most == pytest.approx(100 * over.max())
 
 
-def test_presets_bundle_a_solver_and_every_knob_overrides():
-    for name, p in presets.PRESETS.items():
-        sim = Simulation(domain=(1.0, 1.0), spacing=0.05, preset=name)
-        assert sim.solver == p["solver"] and sim.cfl == p["cfl"] and sim.max_substeps == p["max_substeps"]
+@pytest.mark.parametrize("preset, max_dt", [("fast", 1 / 120), ("balanced", 1 / 120),
+                                            ("accurate", 1 / 240)])
+def test_each_preset_keeps_its_substeps_within_its_max_dt(preset, max_dt):
+    """engine/presets.py's "substeps ≤ 1/120 s" (fast, balanced) and "≤ 1/240 s" (accurate):
+    a shallow still pool, whose CFL step is longer than either, takes 1/60 s ÷ max_dt
+    substeps a frame, or one more: for accurate 5, not 4, because 1/60 − 2/240 rounds to just
+    over 2/240 and the schedule cuts the last 1/240 s into two halves (engine.schedule)."""
+    sim = scenes.pool_at_rest(width=0.5, depth=0.2, spacing=0.05, preset=preset)
+    fewest = round(1 / 60 / max_dt)
+    for _ in range(5):
+        info = sim.step(1 / 60)
+        assert fewest <= info.substeps <= fewest + 1 and not info.slow_motion
+        assert info.simulated == pytest.approx(1 / 60, rel=1e-12)
+
+
+def test_the_fast_preset_takes_two_substeps_a_frame_in_the_game_pool():
+    """engine/presets.py: the stirred game pool (5 cm spacing, here 2,010 particles: the
+    flow, and so the step, does not depend on the width) takes 2 substeps every 1/60 s frame,
+    each max_dt = 1/120 s, and never runs in slow motion."""
+    sim = scenes.pool(particles=2000)
+    assert sim.solver == "pbf"
+    for _ in range(30):
+        info = sim.step(1 / 60)
+        assert info.substeps == 2 and not info.slow_motion
+
+
+def test_the_fast_preset_takes_at_most_4_substeps_a_frame_then_slow_motion():
+    """engine/presets.py: a dam break at 2 cm (a 0.5 × 1 m column, 1,250 particles) starts at
+    2 substeps a frame; once its surge outruns 4 CFL steps a frame (|v| > 4 × 0.5 h × 60/s =
+    4.8 m/s, from the 24th frame) each frame takes 4 and simulates less than the frame."""
+    sim = scenes.dam_break(spacing=0.02, column_width=0.5, column_height=1.0, tank_width=2.0,
+                           tank_height=1.5, preset="fast")
+    counts, slow = [], []
+    for _ in range(30):
+        info = sim.step(1 / 60)
+        counts.append(info.substeps)
+        slow.append(info.slow_motion)
+        assert info.substeps <= 4
+        assert info.slow_motion == (info.simulated < 1 / 60 * (1 - 1e-12))
+        assert not info.slow_motion or info.substeps == 4
+    assert counts[0] == 2 and any(slow)
+
+
+def test_the_dfsph_presets_hold_their_density_tolerance_and_accurate_is_the_tighter():
+    """balanced (1 %, substeps ≤ 1/120 s) and accurate (0.1 %, CFL 0.2, ≤ 1/240 s) in a dam
+    break: the solver's error after every frame within the preset's tolerance, the error
+    measured from the positions reached within it plus the prediction's second-order error
+    (as above), accurate's worst under half of balanced's, every frame simulated in full."""
+    worst = {}
+    for preset, tolerance, max_dt in [("balanced", 1.0, 1 / 120), ("accurate", 0.1, 1 / 240)]:
+        sim = scenes.dam_break(spacing=0.05, preset=preset)
+        worst[preset] = 0.0
+        while sim.time < 0.5 - 1e-9:
+            info = sim.step(1 / 60)
+            assert not info.slow_motion and info.substeps >= round(1 / 60 / max_dt)
+            assert sim.solver_settings.density_error_pct <= tolerance
+            error = measures.compression_pct(measures.densities_now(sim), 1000.0)[0]
+            worst[preset] = max(worst[preset], error)
+        assert worst[preset] <= tolerance + 0.15
+    assert worst["accurate"] < 0.5 * worst["balanced"]
+
+
+def test_any_knob_given_overrides_the_preset():
     sim = Simulation(domain=(1.0, 1.0), spacing=0.05, preset="accurate", cfl=0.3,
                      solver_options=dict(tolerance=0.5))
     assert sim.cfl == 0.3 and sim.solver_settings.tolerance == 0.5

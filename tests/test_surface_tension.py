@@ -48,15 +48,40 @@ def ball(R, spacing, dim, centre=0.5):
 
 
 def test_half_the_colour_jump_lies_on_the_fluid_side():
-    """δ = 2|∇c|: summed over every layer of a flat lattice, Δx Σ|∇c| is ½ (the colour falls
-    from 1 to about ½ at the last particle), in 2D and 3D. On that lattice the first two layers
-    get surface normals and the third (|∇c| under a tenth of the first's) does not."""
+    """δ = C|∇c| must integrate to 1 across a surface (so the force is σκ per unit area):
+    summed over every layer of a flat lattice, Δx Σ|∇c| is ½ (the colour falls from 1 to about
+    ½ at the last particle), in 2D and 3D, so the δ scale C the force uses makes Δx Σ δ = 1.
+    On that lattice the first two layers get surface normals and the third (|∇c| under a tenth
+    of the first's) does not."""
     for dim in (2, 3):
         layers = st.flat_surface(0.01, 0.04, dim)
         assert 0.01 * layers.sum() == pytest.approx(0.5, rel=0.02)
+        assert st.DELTA_SCALE * 0.01 * layers.sum() == pytest.approx(1.0, rel=0.02)
         assert layers[0] > layers[1] > layers[2] and layers[-1] < 1e-9
         assert st.RAMP[0] * layers[0] < layers[1] and layers[2] < st.RAMP[0] * layers[0]
-    assert st.DELTA_SCALE == 2.0
+
+
+def test_delta_integrates_to_one_across_a_simulated_flat_surface():
+    """The same on the engine's own colour gradient: a slab 20 spacings thick, no gravity,
+    one pass of the surface-tension system; down a column through the middle of the slab's top
+    half, Δx Σ C|∇c| (C from the body's SurfaceTension component) is 1 within 2 %, and |∇c|
+    is the flat lattice's layer by layer."""
+    spacing = 0.01
+    sim = Simulation(dim=2, domain=(1.0, 1.0), spacing=spacing, solver="dfsph",
+                     gravity=(0.0, 0.0), viscosity=False)
+    sim.add_block((0.2, 0.4), (0.8, 0.6))
+    sim.add_effect("surface_tension", sigma=1.0)
+    sim.tick("neighbour_grid")
+    sim.tick("surface_tension")
+    x = sim.positions
+    gradient = np.linalg.norm(sim.component(st.ColourGradient).data[:sim.count], axis=1)
+    column = (np.abs(x[:, 0] - 0.505) < 0.25 * spacing) & (x[:, 1] > 0.5)
+    assert column.sum() == 10
+    delta = sim.component(st.SurfaceTension).delta_scale * gradient[column]
+    assert spacing * delta.sum() == pytest.approx(1.0, rel=0.02)
+    top_down = gradient[column][np.argsort(-x[column, 1])]
+    layers = st.flat_surface(spacing, 2 * sim.h, 2)
+    np.testing.assert_allclose(top_down[:len(layers)], layers, rtol=1e-6, atol=1e-9 * layers[0])
 
 
 @pytest.mark.parametrize("dim, spacing, R, low", [(2, 0.01, 0.1, 0.95), (2, 0.005, 0.1, 0.95),
