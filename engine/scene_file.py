@@ -138,12 +138,12 @@ def load(path: str | pathlib.Path, **overrides) -> Simulation:
             options.setdefault("viscosity_solver", effects["viscosity"]["solver"])
     sim = _build(path, "[simulation]", lambda: Simulation(**options))
     for k, block in enumerate(data["block"]):
-        _build(path, f"[[block]] #{k + 1}", lambda: sim.add_block(**block))
+        _build(path, f"[[block]] #{k + 1}", lambda block=block: sim.add_block(**block))
     for name, tables in effects.items():
         if name == "viscosity":
             continue
         for params in [tables] if isinstance(tables, dict) else tables:
-            _build(path, f"[effects.{name}]", lambda: sim.add_effect(name, **params))
+            _build(path, f"[effects.{name}]", lambda name=name, params=params: sim.add_effect(name, **params))
     sim.scene_name = data.get("scene", {}).get("name", path.stem)
     return sim
 
@@ -158,7 +158,7 @@ def _build(path, table, make):
 def _spacing_for(particles, blocks, options, path):
     if isinstance(particles, bool) or not isinstance(particles, int) or particles < 1:
         raise SceneError(f"{path}: particles must be a positive int, got {particles!r}")
-    extents = [[h - l for l, h in zip(b["lo"], b["hi"])] for b in blocks]
+    extents = [[high - low for low, high in zip(b["lo"], b["hi"])] for b in blocks]
     volume = sum(math.prod(e) for e in extents)
     dim = len(extents[0])
     s = (volume / particles) ** (1.0 / dim)

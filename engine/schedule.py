@@ -12,7 +12,8 @@ A system whose components no entity has is skipped, so a scene pays nothing for 
 Frame → substeps. Each substep's dt is ``λ h / (c + |v|max)`` (λ = ``StepControl.cfl``, h the
 kernel support, c the WCSPH sound speed — for incompressible solvers √(2 g H), the speed a fall
 from the fluid's height H reaches, so water at rest does not take steps it cannot survive when
-it starts to move — and |v|max the largest speed after the previous substep), shortened so that the frame ends exactly on time.
+it starts to move — and |v|max the largest speed after the previous substep), shortened so that
+the frame ends exactly on time.
 At most ``StepControl.max_substeps`` substeps run per frame: a frame that would need more is
 simulated in slow motion — its last substeps are not run, ``time`` advances only by what was
 integrated, and ``last_step.slow_motion`` says so. A hitch never means a bigger dt, and costs

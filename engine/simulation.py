@@ -20,7 +20,6 @@ import numpy as np
 
 from systems.core import checks
 from systems.core.components import WCSPH, Stirrer
-from systems.core.materials import FluidMaterial
 from systems.registry import REGISTRY
 from systems.viscosity_force import attach_viscosity, viscosity_components
 from systems.xsph import XSPH
@@ -76,8 +75,8 @@ class Simulation:
         no shorter than the substep the scene takes anyway (see systems/viscosity_force.py); with several
         materials, for the most viscous.
     dtype : "float64" (default) or "float32" for positions, velocities, masses, densities,
-        pressures and accelerations (solver scratch stays float64): half the memory; aggregates agree within the stability
-        suite's stated tolerance (tests/test_stability.py).
+        pressures and accelerations (solver scratch stays float64): half the memory;
+        aggregates agree within the stability suite's stated tolerance (tests/test_stability.py).
     capacity : particle rows to reserve up front (they grow as needed anyway).
     """
 

@@ -110,7 +110,7 @@ class DFSPHDivergence(esper.Processor):
     requires = _SOLVER_COMPONENTS
 
     def process(self, dt):
-        for ent, (fluid, s, pos, vel, mass, rho, p, kernel, material, nbrs, boundary, bnbrs,
+        for ent, (fluid, s, pos, vel, mass, rho, _p, kernel, material, nbrs, boundary, bnbrs,
                   control) in esper.get_components(*self.requires):
             s.fit(fluid.capacity, pos.data.shape[1])
             phases = _phases(ent)
@@ -361,7 +361,8 @@ def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_gr
 
     Warm start (B&K 2017, sec. 4.3), for the constant-density solve: first apply half the κ of
     the previous step (``warm``, carried by each particle; None: cold start). Warm-starting
-    the divergence solve too was measured to diverge here, so it passes None. Jacobi moves pressure information about one particle per
+    the divergence solve too was measured to diverge here, so it passes None. Jacobi moves
+    pressure information about one particle per
     iteration, so a pool tens of particles deep would otherwise rebuild its hydrostatic
     pressure from zero every step — measured here, that left a 1 m pool at 2 cm spacing
     sloshing at 2 m/s.

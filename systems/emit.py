@@ -84,7 +84,7 @@ class Emit(esper.Processor):
         return emitter
 
     def process(self, dt):
-        for ent, (fluid, emitter, kernel) in esper.get_components(*self.requires):
+        for ent, (_fluid, emitter, kernel) in esper.get_components(*self.requires):
             if not emitter.on or dt <= 0.0:
                 continue
             emitter.travelled += emitter.speed * dt

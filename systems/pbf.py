@@ -123,7 +123,7 @@ class PBFConstraints(esper.Processor):
                 Kernel, Material, Domain, CellGrid, FluidNeighbours, BoundaryParticles, StepControl)
 
     def process(self, dt):
-        for ent, (fluid, s, pos, vel, mass, rho, p, acc, gravity, kernel, material, domain, grid,
+        for ent, (fluid, s, pos, vel, mass, _rho, p, acc, gravity, kernel, material, domain, grid,
                   nbrs, boundary, control) in esper.get_components(*self.requires):
             if dt <= 0.0:
                 continue

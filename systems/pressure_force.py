@@ -7,7 +7,8 @@ The fluid sum is the symmetric form (Monaghan 1992), so each pair's forces are e
 opposite: momentum is conserved. Πᵢⱼ is Monaghan's artificial viscosity (α, off at α = 0).
 The wall term is Akinci et al. 2012's (eq. 10): the gradient of the walls' share of ρᵢ times
 pᵢ/ρᵢ², the force that conserves energy. (Mirroring pᵢ into the symmetric formula instead
-doubles it; measured here, that pumps energy into a resting pool until it boils.) Negative pressure is clamped to 0, so a free surface does not pull
+doubles it; measured here, that pumps energy into a resting pool until it boils.) Negative
+pressure is clamped to 0, so a free surface does not pull
 particles into clumps (tensile instability). Kernel gradient: spiky (systems.core.kernels).
 
 A body of several materials (it has a ``Phase``; systems/density.py) uses each particle's own

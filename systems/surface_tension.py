@@ -221,7 +221,8 @@ class SurfaceTensionForce(esper.Processor):
         return sim.attach(st)
 
     def process(self, dt):
-        for _, (fluid, st, pos, mass, acc, grid, nbrs, grad, normal, weight, surface) in esper.get_components(*self.requires):
+        for _, (fluid, st, pos, mass, acc, grid, nbrs, grad, normal, weight, surface) in \
+                esper.get_components(*self.requires):
             n = fluid.count
             if st.sigma == 0.0 or n == 0:
                 continue

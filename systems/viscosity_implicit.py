@@ -15,7 +15,8 @@ is solved implicitly for the velocity v at the end of the substep:
 Multiplied by mᵢ the matrix is symmetric positive definite (the pair weight
 −2(d+2) μ mᵢ mⱼ/(ρᵢρⱼ) ∇W/(r² + 0.01h²) is symmetric and ≥ 0), so Jacobi-preconditioned
 conjugate gradients converge for any μ and dt, and backward Euler is stable even when stopped
-early: honey (μ = 1e4 Pa·s) stays stable at game time steps, where explicit viscosity would need dt ≤ 0.125 h² ρ/μ (≈ 1e-4 s). Walls are
+early: honey (μ = 1e4 Pa·s) stays stable at game time steps, where explicit viscosity would need
+dt ≤ 0.125 h² ρ/μ (≈ 1e-4 s). Walls are
 no-slip: each wall particle acts as still fluid of density ρ0 (it only adds to the diagonal).
 
 The solution v is handed to Integrate as the acceleration aᵢ = (v − vᵢ)/dt − g, so the pressure

@@ -2,7 +2,6 @@
 import csv
 
 import pygame
-import pytest
 
 from demo import accuracy
 

@@ -15,7 +15,7 @@ def signatures():
     for name, module in list(sys.modules.items()):
         if not name.startswith(("engine", "systems", "demo")) or module is None:
             continue
-        for attr, obj in vars(module).items():
+        for obj in vars(module).values():
             if isinstance(obj, numba.core.registry.CPUDispatcher):
                 out[f"{obj.py_func.__module__}.{obj.py_func.__qualname__}"] = len(obj.signatures)
     return out

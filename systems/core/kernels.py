@@ -164,7 +164,8 @@ COINCIDENT = 1e-6    # separations below this fraction of h count as coincident
 def coincident_direction(i, j, dim):
     """A unit vector for a pair of coincident particles (rows i ≠ j): the same line for both,
     opposite signs (antisymmetric, so momentum is kept), spread over directions by a hash of the
-    pair's rows (deterministic; it changes as rows are re-sorted by cell) so that a pile of many particles at one point bursts apart in all directions
+    pair's rows (deterministic; it changes as rows are re-sorted by cell) so that a pile of many
+    particles at one point bursts apart in all directions
     instead of along one axis. Measured: with a zero gradient at r = 0 such a pile never
     separated (PBF, DFSPH) or blew up (DFSPH, 1e107 m/s)."""
     a = min(i, j)
