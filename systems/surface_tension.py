@@ -38,8 +38,9 @@ second surface tension that makes the drop ring at 0.7 of Lamb's period); a squa
 disc at constant area; the interior pressure is the Laplace σ/R only. Not exact: a relaxed
 drop's second layer has 0.29 of the first layer's |∇c| (0.40 on the lattice), under the ramp,
 so its static force is 0.84 × 2πσ, and its response to a mode-2 deformation is 1.3 × what
-that static force predicts; the two errors meet in the 2-7 % short period. A 3D drop rang at
-0.83, 0.86 and 0.88 (R = 8, 10, 12 spacings) of Lamb's 2π√(ρR³/(8σ)).
+that static force predicts; the two errors meet in the 2-7 % short period. A 3D drop rings at
+0.81, 0.87 and 0.88 (R = 8, 10, 12 spacings) of Lamb's 2π√(ρR³/(8σ)) (``python -m demo.bench
+--drops``, rows 11-13).
 
 Models tried before, kept here so nobody retries them: the pair cohesion of Tartakovsky &
 Panchenko 2016 (a pair force κ m m cos(3πr/2h)), Akinci et al. 2013's cohesion kernel, and

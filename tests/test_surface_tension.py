@@ -10,23 +10,9 @@ import pytest
 
 import systems.surface_tension as st
 from engine import Simulation, runtime
-from systems.core.components import Acceleration, Velocity
+from systems.core.components import Acceleration
+from demo.bench_drops import lattice_ball, measured_period, oscillating_drop
 from engine.schedule import SOLVERS
-
-
-def drop_period_2d(sigma, R, rho_in, rho_out=0.0, n=2):
-    """Lamb (1932), Hydrodynamics §275, 2D (cylindrical) drop, mode n:
-    ω² = (n³ − n) σ / ((ρ_in + ρ_out) R³); returns the period 2π/ω (s). Copied from
-    ../shared/reference/validation.py."""
-    omega = math.sqrt((n ** 3 - n) * sigma / ((rho_in + rho_out) * R ** 3))
-    return 2.0 * math.pi / omega
-
-
-def lattice_disc(R, spacing, centre):
-    axis = np.arange(-R, R + 1e-9, spacing)
-    x, y = np.meshgrid(axis, axis, indexing="ij")
-    inside = x ** 2 + y ** 2 <= R ** 2
-    return np.c_[x[inside], y[inside]] + centre
 
 
 def outline_spread(points, bins=24):
@@ -37,14 +23,6 @@ def outline_spread(points, bins=24):
     b = ((np.arctan2(q[:, 1], q[:, 0]) + math.pi) / (2 * math.pi) * bins).astype(int) % bins
     outer = np.array([r[b == k].max() for k in range(bins)])
     return (outer.max() - outer.min()) / outer.mean()
-
-
-def ball(R, spacing, dim, centre=0.5):
-    """Lattice points within R of the centre: a disc (2D) or a sphere (3D)."""
-    axis = np.arange(-R, R + 1e-9, spacing)
-    grids = np.meshgrid(*([axis] * dim), indexing="ij")
-    points = np.stack([g.ravel() for g in grids], axis=1)
-    return points[np.sum(points ** 2, axis=1) <= R * R] + centre
 
 
 def test_half_the_colour_jump_lies_on_the_fluid_side():
@@ -94,7 +72,7 @@ def test_the_force_on_a_lattice_ball_is_the_laplace_pressure(dim, spacing, R, lo
     sigma = 10.0
     sim = Simulation(dim=dim, domain=(1.0,) * dim, spacing=spacing, solver="dfsph",
                      gravity=(0.0,) * dim, viscosity=False)
-    sim.add_particles(ball(R, spacing, dim))
+    sim.add_particles(lattice_ball(R, spacing, dim))
     sim.add_effect("surface_tension", sigma=sigma)
     sim.tick("neighbour_grid")
     sim.tick("surface_tension")
@@ -139,38 +117,6 @@ def test_a_square_pulls_itself_into_a_disc_and_keeps_its_area():
     assert outline_spread(x) < 0.08
     radius = math.sqrt(2.0 * np.mean(np.sum((x - x.mean(0)) ** 2, axis=1)))
     assert math.pi * radius ** 2 == pytest.approx(L * L, rel=0.01)
-
-
-def oscillating_drop(R=0.1, spacing=0.01, sigma=10.0, solver="dfsph", periods=2.5):
-    """A lattice disc, no gravity, relaxed for one Lamb period (velocities damped), then given
-    the mode-2 velocity field v = A (x, −y)/R (5 % of R in amplitude) and followed for
-    ``periods``; returns (times, mean(x² − y²), Lamb's period, the simulation)."""
-    T0 = drop_period_2d(sigma, R, 1000.0)
-    options = dict(tensile_k=0.0) if solver == "pbf" else None
-    sim = Simulation(dim=2, domain=(1.0, 1.0), spacing=spacing, solver=solver,
-                     gravity=(0.0, 0.0), viscosity=False, solver_options=options)
-    sim.add_particles(lattice_disc(R, spacing, 0.5))
-    sim.add_effect("surface_tension", sigma=sigma)
-    while sim.time < T0:
-        sim.step(1 / 60)
-        sim.component(Velocity).data[:sim.count] *= 0.85
-    q = sim.positions - sim.positions.mean(0)
-    sim.component(Velocity).data[:sim.count] = (0.05 * 2 * math.pi / T0) * np.c_[q[:, 0], -q[:, 1]]
-    start, times, signal = sim.time, [], []
-    while sim.time < start + periods * T0:
-        sim.step(1 / 60)
-        q = sim.positions - sim.positions.mean(0)
-        times.append(sim.time - start)
-        signal.append(np.mean(q[:, 0] ** 2 - q[:, 1] ** 2))
-    return np.array(times), np.array(signal), T0, sim
-
-
-def measured_period(times, signal):
-    m = signal - signal.mean()
-    crossings = [times[i] - m[i] * (times[i + 1] - times[i]) / (m[i + 1] - m[i])
-                 for i in range(len(m) - 1) if m[i] * m[i + 1] < 0]
-    assert len(crossings) >= 3
-    return 2.0 * float(np.mean(np.diff(crossings)))
 
 
 @pytest.mark.parametrize("solver, spacing", [("dfsph", 0.01), ("dfsph", 0.005), ("wcsph", 0.01),
@@ -245,7 +191,7 @@ def test_the_same_whatever_the_thread_count_and_no_recompile_between_scenes():
     def run(threads):
         runtime.set_threads(threads)
         sim = Simulation(dim=2, domain=(1.0, 1.0), spacing=0.02, solver="pbf", gravity=(0.0, 0.0))
-        sim.add_particles(lattice_disc(0.1, 0.02, 0.5))
+        sim.add_particles(lattice_ball(0.1, 0.02, 2, 0.5))
         sim.add_effect("surface_tension", sigma=5.0)
         for _ in range(5):
             sim.step(1 / 60)
