@@ -1,0 +1,104 @@
+"""Still water: how close a pool left at rest comes to hydrostatic pressure, rest and its volume.
+
+    python -m demo.still_water                      # every solver, 2D, 3 s
+    python -m demo.still_water --solver dfsph --profile
+    python -m demo.still_water --dim 3 --seconds 3
+
+The pool: 1 m wide, 0.5 m deep, 2 cm spacing (5 cm in 3D, 0.5 m deep along z), a plain
+``add_block`` at rest (``--hydrostatic`` starts it hydrostatic instead), 1/60 s frames, each
+solver at its own defaults. The surface is the top particle centres' height plus half a
+spacing; the depth d is measured from there. The pool hydrostatic error is the median of
+|p − ρ0 g d| over the particles in the middle 40 % of the width, relative to the bottom
+pressure ρ0 g H, once without the bottom 5 cm and once with it. The profile bins the same
+particles in bands one spacing high, from the surface down, and gives each band's mean
+pressure over ρ0 g d.
+"""
+import argparse
+import time
+
+import numpy as np
+
+from engine import Simulation
+
+SOLVERS = ("wcsph", "dfsph", "pbf")
+FRAME_DT = 1.0 / 60.0
+
+
+def pool(solver, dim=2, spacing=None, hydrostatic=False, **options):
+    """The still pool of the module docstring."""
+    spacing = spacing or (0.02 if dim == 2 else 0.05)
+    width, depth = 1.0, 0.5
+    domain = (width, 0.8) + ((0.5,) if dim == 3 else ())
+    sim = Simulation(dim=dim, domain=domain, spacing=spacing, solver=solver, **options)
+    sim.add_block((0.0,) * dim, (width, depth) + ((0.5,) if dim == 3 else ()),
+                  hydrostatic=hydrostatic)
+    return sim
+
+
+def measure(sim, block_height=0.5, floor_band=0.05):
+    """The pool's figures now: a dict of the errors (percent of ρ0 g H), speeds (m/s), the
+    surface's drop below the block's height (m) and the band profile."""
+    pos, p = sim.positions, sim.pressures
+    s = sim.spacing
+    g = float(np.linalg.norm(sim.gravity))
+    rho0 = sim.rest_density
+    surface = float(pos[:, 1].max()) + 0.5 * s
+    depth = surface - pos[:, 1]
+    lo, hi = sim.domain
+    width = hi[0] - lo[0]
+    middle = np.abs(pos[:, 0] - (lo[0] + 0.5 * width)) <= 0.2 * width
+    bottom = rho0 * g * surface
+    error = np.abs(p - rho0 * g * depth) / bottom
+    above_floor = middle & (pos[:, 1] - lo[1] > floor_band)
+    bands = []
+    band = np.floor(depth / s).astype(int)
+    for k in range(int(band[middle].max()) + 1 if np.any(middle) else 0):
+        sel = middle & (band == k)
+        if np.any(sel):
+            exact = rho0 * g * float(depth[sel].mean())
+            bands.append((k, float(depth[sel].mean()), float(p[sel].mean() / exact)))
+    speed = np.linalg.norm(sim.velocities, axis=1)
+    return dict(error_pct=100.0 * float(np.median(error[above_floor])),
+                error_with_floor_pct=100.0 * float(np.median(error[middle])),
+                speed_p99=float(np.percentile(speed, 99)), speed_max=float(speed.max()),
+                sunk=block_height - surface, bands=bands)
+
+
+def run(solver, dim=2, seconds=3.0, hydrostatic=False, **options):
+    sim = pool(solver, dim, hydrostatic=hydrostatic, **options)
+    first = None
+    t0 = time.perf_counter()
+    for frame in range(int(round(seconds / FRAME_DT))):
+        sim.step(FRAME_DT)
+        if frame == 0:
+            first = measure(sim)
+    wall = time.perf_counter() - t0
+    return sim, first, measure(sim), wall
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--solver", choices=SOLVERS, action="append",
+                        help="a solver (repeatable; default: all three)")
+    parser.add_argument("--dim", type=int, choices=(2, 3), default=2)
+    parser.add_argument("--seconds", type=float, default=3.0)
+    parser.add_argument("--hydrostatic", action="store_true", help="start hydrostatic")
+    parser.add_argument("--profile", action="store_true", help="print the band profile")
+    args = parser.parse_args(argv)
+    print(f"still pool, {args.dim}D, {'hydrostatic start' if args.hydrostatic else 'plain block'}, "
+          f"{args.seconds:g} s of 1/60 s frames; errors in % of rho0 g H (median, middle 40 %)")
+    print(f"{'solver':7s} {'particles':>9s} {'error':>7s} {'+floor':>7s} {'v p99':>9s} "
+          f"{'v max':>9s} {'sunk':>8s} {'f1 v max':>9s} {'wall s':>7s}")
+    for solver in args.solver or SOLVERS:
+        sim, first, last, wall = run(solver, args.dim, args.seconds, args.hydrostatic)
+        print(f"{solver:7s} {sim.count:9d} {last['error_pct']:6.2f}% {last['error_with_floor_pct']:6.2f}% "
+              f"{1e3 * last['speed_p99']:6.2f}mm/s {1e3 * last['speed_max']:6.2f}mm/s "
+              f"{1e3 * last['sunk']:6.2f}mm {1e3 * first['speed_max']:6.2f}mm/s {wall:7.1f}")
+        if args.profile:
+            print("   band  depth (m)  p / (rho0 g d)")
+            for k, d, ratio in last["bands"]:
+                print(f"   {k:4d}  {d:9.3f}  {ratio:8.3f}")
+
+
+if __name__ == "__main__":
+    main()
