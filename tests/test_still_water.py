@@ -1,0 +1,39 @@
+"""The still-pool measure (demo/still_water.py) reads what it says it reads."""
+import numpy as np
+import pytest
+
+from demo.still_water import measure, pool
+from systems.core.components import Pressure, Velocity
+
+
+@pytest.fixture
+def lattice_pool():
+    return pool("pbf", spacing=0.05)
+
+
+def test_exact_hydrostatic_pressure_reads_zero_error_and_unit_bands(lattice_pool):
+    sim = lattice_pool
+    surface = sim.positions[:, 1].max() + 0.5 * sim.spacing
+    exact = sim.rest_density * 9.81 * (surface - sim.positions[:, 1])
+    sim.component(Pressure).data[:sim.count] = exact
+    m = measure(sim)
+    assert m["error_pct"] == pytest.approx(0.0, abs=1e-9)
+    assert m["error_with_floor_pct"] == pytest.approx(0.0, abs=1e-9)
+    assert [ratio for _, _, ratio in m["bands"]] == pytest.approx([1.0] * len(m["bands"]))
+    assert len(m["bands"]) == round(0.5 / sim.spacing)
+    assert m["sunk"] == pytest.approx(0.0, abs=1e-12)
+    assert m["speed_max"] == 0.0
+
+
+def test_a_ten_percent_overpressure_reads_ten_percent_of_depth_over_height(lattice_pool):
+    sim = lattice_pool
+    surface = sim.positions[:, 1].max() + 0.5 * sim.spacing
+    depth = surface - sim.positions[:, 1]
+    sim.component(Pressure).data[:sim.count] = 1.1 * sim.rest_density * 9.81 * depth
+    sim.component(Velocity).data[:sim.count, 0] = 0.002
+    m = measure(sim)
+    lo, hi = sim.domain
+    middle = np.abs(sim.positions[:, 0] - 0.5 * hi[0]) <= 0.2 * hi[0]
+    assert m["error_with_floor_pct"] == pytest.approx(10.0 * np.median(depth[middle]) / surface)
+    assert [ratio for _, _, ratio in m["bands"]] == pytest.approx([1.1] * len(m["bands"]))
+    assert m["speed_p99"] == pytest.approx(0.002) and m["speed_max"] == pytest.approx(0.002)
