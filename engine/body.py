@@ -33,6 +33,7 @@ class FluidBody:
         dim, h, spacing = s.dim, s.h, s.spacing
         self.world = f"flot-{next(_world_ids)}"
         self.entity: int | None = None
+        self.mirrors: list[tuple[str, int]] = []    # (game world, entity) where it is embedded
         k = constants(h, dim)
         gamma = spiky_gradient_normalisation(spacing, h, dim, s.density_code)
         self.kernel = Kernel(h, spacing, s.density_code, density_constant(s.density_code, h, dim),
@@ -70,6 +71,7 @@ class FluidBody:
     def create(self, extra, processor):
         """Create the entity with the body's components and ``extra``, and register the
         entry ``processor`` in the body's world."""
+        processor.world = self.world
         with self.in_world():
             self.entity = esper.create_entity(*self.components, *extra)
             esper.add_processor(processor)
@@ -78,15 +80,21 @@ class FluidBody:
         return WorldSwitch(self.world)
 
     # --- components ---------------------------------------------------------------------
+    def _everywhere(self):
+        """(world, entity) of the body itself and of each copy embedded in a game's world."""
+        return [(self.world, self.entity), *self.mirrors]
+
     def attach(self, component):
-        with self.in_world():
-            esper.add_component(self.entity, component)
+        for world, entity in self._everywhere():
+            with WorldSwitch(world):
+                esper.add_component(entity, component)
         return component
 
     def detach(self, kind):
-        with self.in_world():
-            if esper.has_component(self.entity, kind):
-                esper.remove_component(self.entity, kind)
+        for world, entity in self._everywhere():
+            with WorldSwitch(world):
+                if esper.has_component(entity, kind):
+                    esper.remove_component(entity, kind)
 
     def try_component(self, kind):
         with self.in_world():
@@ -138,18 +146,27 @@ class FluidBody:
         b.position, b.volume, b.owner = pos, vol, own
         boundary.resort(b, self.grid)
 
-    def move_into_current_world(self, processor, priority):
-        """Recreate the entity in the caller's current world, with ``processor`` registered
-        there at ``priority``, and delete the body's own world."""
-        comps = self.all_components()
-        old = self.world
+    def embed_in_current_world(self, processor, priority):
+        """Give the caller's current world an entity holding the body's own component objects
+        (so the game's processors see the fluid) and ``processor`` at ``priority``. The body
+        keeps its own world, where its systems run: see engine.schedule.FluidProcessor."""
         target = esper.current_world
-        entity = esper.create_entity(*comps)
+        if any(world == target for world, _ in self.mirrors):
+            raise ValueError(f"the simulation is already embedded in the world {target!r}")
+        entity = esper.create_entity(*self.all_components())
         esper.add_processor(processor, priority)
-        self.world, self.entity = target, entity
-        if old in esper.list_worlds():
-            esper.delete_world(old)
+        self.mirrors.append((target, entity))
 
-    def close(self):
+    def close(self, processor):
+        """Delete the body's world, its copies in game worlds and ``processor`` there."""
+        for world, entity in self.mirrors:
+            if world in esper.list_worlds():
+                with WorldSwitch(world):
+                    esper.delete_entity(entity, immediate=True)
+                    # by instance: esper.remove_processor goes by type, and every
+                    # simulation's entry processor has the same type
+                    if processor in esper._processors:
+                        esper._processors.remove(processor)
+        self.mirrors = []
         if self.world in esper.list_worlds() and esper.current_world != self.world:
             esper.delete_world(self.world)

@@ -34,6 +34,8 @@ from systems.core.stages import CONSTRAINTS, DIVERGENCE, FORCES, PRESSURE, SLOTS
 from systems.integrate import max_speed
 from systems.registry import REGISTRY
 
+from .world import WorldSwitch
+
 SUBSTEP = (
     SOURCES,             # effects that add or remove particles (emitters, drains, ...)
     "neighbour_grid",    # sort by cell, reorder, neighbour lists
@@ -76,10 +78,16 @@ class FluidProcessor(esper.Processor):
     game's), so that one ``esper.process(frame_dt)`` per frame runs the game's processors once
     and the fluid's substeps inside this one. ``frame_dt`` is the first positional argument of
     ``esper.process``; without one the processor uses its ``frame_dt`` attribute.
+
+    It always runs its systems inside its own body's world (``world``), whichever world called
+    it: several simulations embedded in one game world each step only their own body, once per
+    frame, exactly as they would alone. A frame of zero length (a paused game) advances
+    nothing; a negative, NaN or infinite one raises a ValueError.
     """
 
-    def __init__(self, solver: str, frame_dt: float = 1.0 / 60.0):
+    def __init__(self, solver: str, frame_dt: float = 1.0 / 60.0, world: str | None = None):
         self.solver = solver
+        self.world = world          # the body's own world; None: whichever is current
         self.frame_dt = frame_dt
         self.systems = [REGISTRY[name]() for name in substep_names(solver)]
         self.max_speed = max_speed
@@ -91,6 +99,19 @@ class FluidProcessor(esper.Processor):
     def process(self, frame_dt=None, *args, **kwargs):
         if not isinstance(frame_dt, (int, float)) or isinstance(frame_dt, bool):
             frame_dt = self.frame_dt
+        frame_dt = float(frame_dt)
+        if not math.isfinite(frame_dt) or frame_dt < 0.0:
+            raise ValueError(f"frame_dt must be a finite number of seconds ≥ 0, got {frame_dt!r}")
+        if frame_dt == 0.0:                 # paused: nothing advances, nothing is carried
+            self.timings = {}
+            self.last_step = StepInfo(0.0, 0.0, 0, False)
+            return self.last_step
+        if self.world is None or esper.current_world == self.world:
+            return self._advance(frame_dt)
+        with WorldSwitch(self.world):
+            return self._advance(frame_dt)
+
+    def _advance(self, frame_dt):
         active = [s for s in self.systems if esper.get_components(*s.requires)]
         bodies = esper.get_components(Fluid, Kernel, StepControl, Velocity)
         for _, (fluid, _, control, vel) in bodies:

@@ -277,7 +277,7 @@ class Simulation:
     def step(self, frame_dt: float = 1.0 / 60.0) -> StepInfo:
         """Advance one frame of ``frame_dt`` seconds in CFL-limited substeps (see
         engine.schedule); returns what was done. ``time`` grows by ``info.simulated``."""
-        frame_dt = checks.number("frame_dt", frame_dt, positive=True)
+        frame_dt = checks.number("frame_dt", frame_dt, non_negative=True)
         with self._body.in_world():
             return self._processor.process(frame_dt)
 
@@ -291,7 +291,7 @@ class Simulation:
 
     def close(self):
         """Delete this simulation's esper world (it is unusable afterwards)."""
-        self._body.close()
+        self._body.close(self._processor)
 
     # --- reading -------------------------------------------------------------------------
     time = property(lambda self: self._processor.time, doc="Simulated seconds so far.")

@@ -102,7 +102,7 @@ def bad_calls(sim):
         (lambda: sim.add_particles([[0.5, 2.0]]), "outside the domain"),
         (lambda: sim.add_particles([[0.5, 0.5]], [[0.0, 0.0], [1.0, 1.0]]), "velocities"),
         (lambda: sim.add_particles([[0.5, 0.5]], [[0.0, math.inf]]), "velocities"),
-        (lambda: sim.step(0.0), "frame_dt"), (lambda: sim.step(-1 / 60), "frame_dt"),
+        (lambda: sim.step(math.inf), "frame_dt"), (lambda: sim.step(-1 / 60), "frame_dt"),
         (lambda: sim.step(math.nan), "frame_dt"), (lambda: sim.step("fast"), "frame_dt"),
         (lambda: sim.tick("teleport"), "system"), (lambda: sim.tick("density", -1.0), "dt"),
         (lambda: sim.tick("density", math.nan), "dt"),

@@ -5,7 +5,7 @@ import math
 
 import esper
 import numpy as np
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, assume, given, settings, strategies as st
 
 from engine import Simulation
 from systems.core.materials import FluidMaterial
@@ -79,6 +79,7 @@ def test_non_positive_or_non_finite_sizes_are_refused_and_leave_the_simulation_a
     the stirrer (radius, strength) raises an error that names it; the simulation already
     there is as it was — nothing carried into its next frame, no stirrer, no world added or
     switched to — and its next frame is bit for bit that of a twin that never saw the call."""
+    assume(not (name == "frame_dt" and value == 0.0))      # a paused frame: test_worlds.py
     sim, twin = small_pool(), small_pool()
     for s in (sim, twin):
         s.step(1 / 60)
