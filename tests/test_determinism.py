@@ -2,7 +2,7 @@
 process or loaded from numba's cache (a game's replay recorded on a cold cache must play back
 on a warm one). Each solver's dam break and a drop with surface tension run in two fresh
 processes sharing an empty cache directory: the first compiles and writes the cache, the
-second loads it. Measured before FASTMATH dropped "contract" (engine/kernels.py): DFSPH's
+second loads it. Measured before FASTMATH dropped "contract" (systems/core/kernels.py): DFSPH's
 dam break differed after 40 frames."""
 import os
 import subprocess

@@ -1,5 +1,5 @@
 """Several materials in one body, the bookkeeping: honey and water sharing a neighbour grid and
-a solver, each at its own density, mass and viscosity (engine/materials.py, systems/density.py),
+a solver, each at its own density, mass and viscosity (systems/core/materials.py, systems/density.py),
 refused where they cannot mix, and single-material bodies untouched by it. The physics of
 their mixing (momentum, layering, sinking) is tests/test_materials_physics.py, which takes the
 helpers below."""
@@ -238,7 +238,7 @@ def digest(sim):
 
 
 # sha256 prefixes of the state after three 1/60 s frames, computed with the code before
-# materials (commit f6bce98, with engine/kernels.py's FASTMATH of today: no "contract", no
+# materials (commit f6bce98, with the FASTMATH of systems/core/kernels.py of today: no "contract", no
 # "reassoc") on the machine named below. With those two flags the float64 WCSPH and DFSPH
 # kernels rounded differently when numba had just compiled them and when it loaded them from
 # its cache, and each case had two digests; now a cold and a warm cache give the same one.
