@@ -2,6 +2,7 @@
 
     python -m demo --headless --scene dam_break --frames 120 --screenshot out.png
     python -m demo --headless --scene pool_at_rest --frames 240 --stir 0.5,0.5:2.5,0.5 --record frames/
+    python -m demo --headless --scene dam_break --dim 3 --frames 60 --screenshot out.png
 """
 import argparse
 import os
@@ -23,6 +24,11 @@ def parse_args(argv=None):
     p.add_argument("--stir-speed", type=float, default=2.0, help="scripted stir speed (m/s)")
     p.add_argument("--particles", type=int, default=None, help="about this many particles")
     p.add_argument("--spacing", type=float, default=None, help="particle spacing (m)")
+    p.add_argument("--dim", type=int, choices=(2, 3), default=None,
+                   help="build the scene in 2D or 3D (a builder's dim=, a scene file X's X_3d)")
+    p.add_argument("--view", choices=("2d", "3d"), default=None,
+                   help="how a 3D scene is drawn: 3d (the default, demo/render3d.py) or 2d "
+                   "(the side view)")
     args = p.parse_args(argv)
     try:
         w, h = (int(v) for v in args.size.lower().split("x"))
@@ -48,7 +54,7 @@ def main(argv=None):
     from demo.progress import Progress
     from engine.scene_file import SceneError
     try:
-        scene = demo_scene(args.scene)
+        scene = demo_scene(args.scene, args.dim)
         stir = StirPath.parse(args.stir, args.stir_speed) if args.stir else None
     except ValueError as error:
         sys.exit(f"python -m demo: {error}")
@@ -58,9 +64,13 @@ def main(argv=None):
     if args.spacing:
         overrides["spacing"] = args.spacing
     try:
-        app = DemoApp(scene, size=args.size, overrides=overrides, stir_path=stir)
+        app = DemoApp(scene, size=args.size, overrides=overrides, stir_path=stir,
+                      view=args.view)
     except SceneError as error:
         sys.exit(f"python -m demo: {error}")
+    if args.view == "3d" and app.sim.dim != 3:
+        sys.exit(f"python -m demo: --view 3d needs a 3D scene; {args.scene!r} is 2D here "
+                 "(add --dim 3)")
     record = Recorder(args.record) if args.record else None
     progress = Progress(args.frames, args.scene) if args.frames else None
     frames = app.run(args.frames, screenshot=args.screenshot, record=record, progress=progress)

@@ -4,9 +4,11 @@
     python -m demo --headless --scene dam_break --frames 120 --screenshot out.png
 
 Controls: left-drag pushes the water along the drag, right-drag attracts it, the wheel changes
-the stirrer's radius; number keys switch scenes, space pauses, R resets, H toggles the HUD,
-Esc quits. The stirrer is an ECS entity (systems.core.components.Stirrer, systems/stir.py) that
-exists only while a mouse button is down.
+the stirrer's radius; number keys switch scenes, Tab the same scene in the other dimension
+(where it has one), V the view of a 3D scene (3D or side), space pauses, R resets, H toggles
+the HUD, Esc quits. In the 3D view (demo/view3d.py) the mouse moves an orbit camera and Shift
+turns it into the stirrer. The stirrer is an ECS entity (systems.core.components.Stirrer,
+systems/stir.py) that exists only while a mouse button is down.
 """
 import time
 
@@ -17,6 +19,7 @@ from engine import scenes
 from systems.stir_sweep import StirPath  # noqa: F401  (the --stir path; demo.app.StirPath)
 
 from .render import HONEY, Camera, MetaballRenderer
+from .view3d import View3D
 
 FRAME_DT = 1.0 / 60.0
 BACKGROUND = (18, 20, 26)
@@ -30,33 +33,73 @@ DEMO_SCENES = [
     ("dam break", "dam_break", dict(spacing=0.04, max_substeps=150)),
     ("game pool (fast preset, a scripted stirrer)", "pool", dict(particles=4000)),
     ("honey and water: two materials in one body", "honey_water", {}),
-    ("3D dam break (side view)", "dam_break", dict(dim=3, spacing=0.08, tank_depth=0.32,
-                                                   max_substeps=150)),
+    ("3D dam break", "dam_break", dict(dim=3, spacing=0.08, tank_depth=0.32,
+                                       max_substeps=150)),
     ("fountain: emitter into a drain", "fountain", {}),       # engine/scene_files/*.toml
     ("honey, 1e4 Pa·s (implicit viscosity)", "honey", {}),
     ("tilted tank (turning gravity)", "tilt", {}),
     ("obstacles the water flows around", "obstacles", {}),
     ("wave maker (a moving paddle, a beach)", "wave_maker", {}),
     ("a weightless drop with surface tension (a square pulls itself round)", "drop", {}),
+    ("3D pool (fast preset, a scripted stirrer)", "pool_3d", {}),   # Tab from 2, 6
+    ("3D honey (implicit viscosity)", "honey_3d", {}),
 ]
 
 
-def demo_scene(name):
-    """Index into DEMO_SCENES of the first entry built from scene ``name``; a scene file's
-    path or a scene not in the list is appended as an entry of its own."""
+def entry_dim(index):
+    """The dimension DEMO_SCENES[index] is built in (a scene file's own, else its options')."""
+    _, name, options = DEMO_SCENES[index]
+    if "dim" in options:
+        return options["dim"]
+    return 3 if str(name).endswith("_3d") else 2
+
+
+def base_name(name):
+    return name[:-3] if str(name).endswith("_3d") else name
+
+
+def counterpart(index):
+    """The DEMO_SCENES entry of the same scene in the other dimension, or None."""
+    name, dim = base_name(DEMO_SCENES[index][1]), entry_dim(index)
     for k, (_, scene, _) in enumerate(DEMO_SCENES):
-        if scene == name:
+        if base_name(scene) == name and entry_dim(k) != dim:
             return k
+    return None
+
+
+def demo_scene(name, dim=None):
+    """Index into DEMO_SCENES of the first entry built from scene ``name`` (in ``dim``
+    dimensions if given: a Python builder takes ``dim=3``, a scene file ``X`` has its 3D
+    version in ``X_3d``); a scene file's path or a scene not in the list is appended as an
+    entry of its own."""
     if name not in scenes.names() and not str(name).endswith(".toml"):
         raise ValueError(f"unknown scene {name!r}; known: {scenes.names()} or a .toml file")
-    DEMO_SCENES.append((str(name), name, {}))
+    if dim is not None and not str(name).endswith(".toml"):
+        if dim == 3 and name not in scenes.SCENES and not str(name).endswith("_3d"):
+            if f"{name}_3d" not in scenes.names():
+                raise ValueError(f"scene {name!r} has no 3D version (3D: "
+                                 f"{[n for n in scenes.names() if n.endswith('_3d')]} and "
+                                 f"the builders {sorted(scenes.SCENES)})")
+            name = f"{name}_3d"
+        elif dim == 2 and str(name).endswith("_3d"):
+            name = base_name(name)
+    for k, (_, scene, _) in enumerate(DEMO_SCENES):
+        if scene == name and (dim is None or entry_dim(k) == dim):
+            return k
+    options = {"dim": dim} if dim is not None and name in scenes.SCENES else {}
+    for label, scene, given in list(DEMO_SCENES):                # the 2D entry's sizes
+        if scene == name and options:
+            label = f"3D {label}" if dim == 3 else label
+            DEMO_SCENES.append((label, name, dict(given, **options)))
+            return len(DEMO_SCENES) - 1
+    DEMO_SCENES.append((str(name), name, options))
     return len(DEMO_SCENES) - 1
 
 
 class DemoApp:
     """Owns the window, the simulation of the current scene, the renderer and the stirrer."""
 
-    def __init__(self, scene=0, size=(1280, 720), overrides=None, stir_path=None):
+    def __init__(self, scene=0, size=(1280, 720), overrides=None, stir_path=None, view=None):
         pygame.display.init()          # no mixer: the demo makes no sound
         pygame.font.init()
         pygame.display.set_caption("Flot — stir the water")
@@ -66,6 +109,8 @@ class DemoApp:
         self.font = pygame.font.Font(None, 20)
         self.overrides = dict(overrides or {})
         self.stir_path = stir_path
+        self.view_choice = view        # None (3D scenes in 3D), "2d" or "3d"
+        self.view3d = None
         self.paused = False
         self.show_hud = True
         self.running = True
@@ -89,6 +134,13 @@ class DemoApp:
         self.sim = scenes.build(name, **options)
         self.label = label
         self.stir_radius = 6 * self.sim.h
+        self.stir_mode = None
+        self.set_view(self.view_choice)
+
+    def set_view(self, choice):
+        """The 3D view for a 3D scene unless ``choice`` is "2d"; a 2D scene has only the 2D."""
+        self.view = "3d" if self.sim.dim == 3 and choice != "2d" else "2d"
+        self.view3d = View3D(self) if self.view == "3d" else None
         self.fit_camera()
 
     def fit_camera(self):
@@ -106,12 +158,21 @@ class DemoApp:
                 self.paused = not self.paused
             elif event.key == pygame.K_r:
                 self.load(self.scene_index)
+            elif event.key == pygame.K_TAB:
+                other = counterpart(self.scene_index)
+                if other is not None:
+                    self.load(other)
+            elif event.key == pygame.K_v and self.sim.dim == 3:
+                self.view_choice = "2d" if self.view == "3d" else "3d"
+                self.set_view(self.view_choice)
             elif event.key == pygame.K_h:
                 self.show_hud = not self.show_hud
             elif pygame.K_1 <= event.key <= pygame.K_9:
                 self.load(event.key - pygame.K_1)
             elif event.key == pygame.K_0:
                 self.load(9)
+        elif self.view3d is not None and self.view3d.handle(event):
+            pass
         elif event.type == pygame.MOUSEBUTTONDOWN and event.button in (1, 3):
             self.stir_mode = "push" if event.button == 1 else "attract"
             self.stir_at = self.stir_last = self.camera.to_world(*event.pos)
@@ -143,7 +204,7 @@ class DemoApp:
 
     def _embed(self, xy):
         """A 2D screen-plane vector in the simulation's dimension (mid-depth in 3D)."""
-        if self.sim.dim == 2:
+        if len(xy) == self.sim.dim:
             return np.asarray(xy, np.float64)
         lo, hi = self.sim.domain
         return np.array([xy[0], xy[1], 0.5 * (lo[2] + hi[2])])
@@ -158,6 +219,11 @@ class DemoApp:
     def draw(self):
         screen = self.screen
         screen.fill(BACKGROUND)
+        if self.view3d is not None:
+            self.view3d.draw(screen)
+            if self.show_hud:
+                self.draw_hud()
+            return
         lo, hi = self.sim.domain
         tank = self.camera.rect(lo, hi)
         pygame.draw.rect(screen, WALLS, tank.inflate(4, 4), 2)
@@ -206,8 +272,12 @@ class DemoApp:
         systems = "  ".join(f"{k} {v:.1f}" for k, v in sim.timings.items())
         bottom = f"ms per frame: {systems}"
         if self.screen.get_width() >= 1200:
-            bottom += f"   |   1-{len(DEMO_SCENES)} scenes  space pause  R reset  H hud"
-        for k, text in enumerate((top, bottom)):
+            bottom += "   |   1-0 scenes  Tab 2D/3D  space pause  R reset  H hud"
+        lines = [top, bottom]
+        if self.view3d is not None:
+            lines.append(self.view3d.hud_line() + "   |   drag rotate, right-drag pan, wheel zoom,"
+                         " Shift stirs, V side view")
+        for k, text in enumerate(lines):
             self.screen.blit(self.font.render(text, True, HUD_TEXT), (10, 4 + 20 * k))
 
     def frame(self):

@@ -6,6 +6,7 @@ Modes (one per run):
     python -m demo.bench --scene dam_break --particles 20000 --frames 60 [--dim 3] [--json]
     python -m demo.bench --wait-policy both      # the same run under each OpenMP wait policy
     python -m demo.bench --render --particles 20000   # the metaball renderer at 1280×720
+    python -m demo.bench --render --view 3d --particles 20000   # the 3D view (demo/render3d.py)
     python -m demo.bench --targets [--quick]     # the six speed figures (demo/bench_targets.py)
     python -m demo.bench --effects               # what each effect costs (demo/bench_effects.py)
     python -m demo.bench --drops [--rows 1,11]   # surface-tension drop periods vs Lamb's
@@ -48,6 +49,10 @@ def parse_args(argv=None):
     p.add_argument("--render", action="store_true",
                    help="time the metaball renderer on the scene's state after --frames frames")
     p.add_argument("--size", default="1280x720", help="render size WxH (with --render)")
+    p.add_argument("--view", choices=("2d", "3d"), default="2d",
+                   help="with --render: the 2D metaball renderer or the 3D view (a 3D scene: "
+                   "the dam break, fast preset, after 30 frames unless --scene, --solver or "
+                   "--frames say otherwise)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--targets", action="store_true",
                    help="the six speed figures of the game-scale pool (demo/bench_targets.py)")
@@ -116,11 +121,14 @@ def run(args):
     }
 
 
-def run_render(args):
-    """Median and best ms of MetaballRenderer.draw over 100 draws of one simulation state."""
+def run_render(args, argv=()):
+    """Median and best ms of MetaballRenderer.draw (or with --view 3d WaterRenderer3D.draw)
+    over 100 draws of one simulation state."""
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
     os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
     import pygame
+    if args.view == "3d":
+        return run_render_3d(args, argv)
 
     from demo.render import Camera, MetaballRenderer
     from engine import scenes
@@ -145,6 +153,45 @@ def run_render(args):
     return {"scene": args.scene, "particles": sim.count, "size": [w, h],
             "sim_time_s": sim.time, "render_ms_median": statistics.median(times),
             "render_ms_min": min(times)}
+
+
+def run_render_3d(args, argv):
+    """The 3D view: median and best ms of a draw (floor, water and tank), and each pass's
+    median, over 100 draws of one state, seen by the demo's camera."""
+    import pygame
+
+    from demo.render3d import OrbitCamera, WaterRenderer3D, fluid_views
+    from engine import scenes
+    w, h = (int(v) for v in args.size.lower().split("x"))
+    pygame.display.init()
+    screen = pygame.display.set_mode((w, h))
+    given = lambda flag: any(a == flag or a.startswith(flag + "=") for a in argv)   # noqa: E731
+    options = dict(particles=args.particles, dim=3)
+    if given("--solver"):
+        options["solver"] = args.solver
+    elif not given("--scene") or args.scene == "dam_break":
+        options["preset"] = "fast"
+    frames = args.frames if given("--frames") else 30
+    sim = scenes.build(args.scene, **options)
+    for _ in range(frames):
+        sim.step(1 / 60)
+    box = sim.domain
+    camera = OrbitCamera.fit(*box, (w, h))
+    renderer = WaterRenderer3D()
+    pos, vel, _ = fluid_views(sim)
+    renderer.draw(screen, pos, vel, camera, sim.spacing, box)      # compile / cache load
+    times, passes = [], {}
+    for _ in range(100):
+        screen.fill((18, 20, 26))
+        t0 = time.perf_counter()
+        renderer.draw(screen, pos, vel, camera, sim.spacing, box)
+        times.append(1e3 * (time.perf_counter() - t0))
+        for name, ms in renderer.timings.items():
+            passes.setdefault(name, []).append(ms)
+    return {"scene": args.scene, "view": "3d", "particles": sim.count, "size": [w, h],
+            "internal_size": list(renderer._size), "sim_time_s": sim.time,
+            "render_ms_median": statistics.median(times), "render_ms_min": min(times),
+            "passes_ms_median": {k: statistics.median(v) for k, v in passes.items()}}
 
 
 def report(r):
@@ -244,11 +291,15 @@ def main(argv=None):
             print(json.dumps(dict(rows=rows, compile_s=compile_s, total_s=total)))
         return
     if args.render:
-        result = run_render(args)
+        result = run_render(args, argv)
         if not args.json:
-            print(f"render {result['scene']} at t = {result['sim_time_s']:.2f} s, "
+            print(f"render {result['scene']} ({args.view}) at t = {result['sim_time_s']:.2f} s, "
                   f"{result['particles']} particles, {args.size}: median "
                   f"{result['render_ms_median']:.2f} ms, best {result['render_ms_min']:.2f} ms")
+            if "passes_ms_median" in result:
+                iw, ih = result["internal_size"]
+                print(f"  per pass (median ms; internal {iw}x{ih}): " + ", ".join(
+                    f"{k} {v:.2f}" for k, v in result["passes_ms_median"].items()))
             return
     else:
         result = run(args)

@@ -5,10 +5,14 @@ Pipeline per frame (numba, no Python loop over particles or pixels):
      weight (1 − d²/R²)², each thread into a private copy (no races), then sum the copies;
      the speed field is splatted alongside, weighted the same way;
   2. per screen pixel, sample the field bilinearly and threshold it: a crisp, smooth outline;
+     within EDGE_BAND of the threshold the field is sampled bicubically (Catmull-Rom) instead,
+     so the outline has no kinks at the field's cells when zoomed in;
   3. shade through a colour lookup table: depth below the free surface (the distance to the
-     nearest air, a chamfer distance transform on the field's cells, walls counting as solid)
-     tints from light to deep blue, so a thin sheet stays light and a deep pool goes dark; the
-     first pixels under an upward-facing surface form a bright rim; fast water turns to foam.
+     nearest air, a chamfer distance transform on the field's cells seeded with the sub-cell
+     distance to the iso-line, so it is continuous along the surface, walls counting as
+     solid) tints from light to deep blue, so a thin sheet stays light and a deep pool goes
+     dark; the first pixels under an upward-facing surface form a bright rim; fast water
+     turns to foam.
 Pixels outside the water are left as they were, so the game's background shows.
 
 The renderer only reads positions and velocities (pymunk's pygame_util pattern): it never
@@ -28,6 +32,7 @@ DEPTH_PX = 160
 RIM_PX = 2
 FOAM_LEVELS = 32
 HONEY = ((246, 190, 70), (150, 82, 10))      # a second material's (surface, deep) colours
+EDGE_BAND = 0.25              # bicubic outline where |bilinear field − threshold| < this × threshold
 
 
 class Camera:
@@ -202,20 +207,24 @@ def splat(pos, vel, to_cells, radius, weight, field, total, threshold, active, d
                 b += field[t, 1, cy, cx]
             total[0, cy, cx] = a
             total[1, cy, cx] = b
+    low = threshold * (1.0 - EDGE_BAND)        # the bicubic outline may reach past the corners
     for cy in numba.prange(by0, by1):
         for cx in range(bx0, bx1):
             m = max(max(total[0, cy, cx], total[0, cy, cx + 1]),
                     max(total[0, cy + 1, cx], total[0, cy + 1, cx + 1]))
-            active[cy, cx] = m > threshold
+            active[cy, cx] = m > low
     chamfer_depth(total[0], threshold, by0, by1, bx0, bx1, room, depth[1])
 
 
 @numba.njit(fastmath=True, cache=True)
 def chamfer_depth(f, threshold, y0, y1, x0, x1, room, dist):
-    """Two-pass chamfer distance (1, √2) from each water cell to the nearest air cell, over
+    """Two-pass chamfer distance (1, √2) from each water cell to the free surface, over
     rows y0..y1 and columns x0..x1 (the splats' bounding box: air all round it). Cells outside
-    ``room`` are wall, never air. Works in a padded scratch copy so the passes need no bounds
-    checks; the result lands in dist[y0:y1+1, x0:x1+1]."""
+    ``room`` are wall, never air. A water cell next to an air cell starts at its sub-cell
+    distance to the iso-line (linear along the edge between the two samples), so the depth
+    is continuous along the surface instead of stepping a whole cell where the surface
+    crosses a row. Works in a padded scratch copy so the passes need no bounds checks; the
+    result lands in dist[y0:y1+1, x0:x1+1]."""
     big = 1e9
     diag = 1.4142135
     h = y1 - y0 + 3
@@ -230,6 +239,21 @@ def chamfer_depth(f, threshold, y0, y1, x0, x1, room, dist):
             inner = 0 < yy < h - 1 and 0 < xx < w - 1
             air = air_allowed and (not inner or f[y, x] <= threshold)
             pad[yy, xx] = 0.0 if air else big
+    for yy in range(1, h - 1):
+        for xx in range(1, w - 1):
+            if pad[yy, xx] == 0.0:
+                continue
+            fc = f[y0 - 1 + yy, x0 - 1 + xx]
+            seed = big
+            for k in range(4):
+                ay = yy + (1 if k == 0 else (-1 if k == 1 else 0))
+                ax = xx + (1 if k == 2 else (-1 if k == 3 else 0))
+                if pad[ay, ax] == 0.0:
+                    inner = 0 < ay < h - 1 and 0 < ax < w - 1
+                    fa = f[y0 - 1 + ay, x0 - 1 + ax] if inner else 0.0
+                    seed = min(seed, (fc - threshold) / max(fc - fa, 1e-12))
+            if seed < big:
+                pad[yy, xx] = max(seed, 1e-6)
     for yy in range(1, h - 1):
         for xx in range(1, w - 1):
             d = pad[yy, xx]
@@ -256,6 +280,32 @@ def pixel_start(c, cell):
     return 0 if c == 0 else (2 * c + 1) * cell // 2
 
 
+@numba.njit(inline="always", cache=True)
+def _catmull_rom(t):
+    t2 = t * t
+    t3 = t2 * t
+    return (0.5 * (-t3 + 2.0 * t2 - t), 0.5 * (3.0 * t3 - 5.0 * t2 + 2.0),
+            0.5 * (-3.0 * t3 + 4.0 * t2 + t), 0.5 * (t3 - t2))
+
+
+@numba.njit(fastmath=True, cache=True)
+def bicubic(f, cy, cx, ty, tx):
+    """Catmull-Rom interpolation of the field f (rows, columns) in the cell (cy, cx) at
+    (ty, tx), samples beyond the field clamped to its edge."""
+    ny, nx = f.shape
+    wy0, wy1, wy2, wy3 = _catmull_rom(ty)
+    wx0, wx1, wx2, wx3 = _catmull_rom(tx)
+    xa = max(cx - 1, 0)
+    xb = min(cx + 2, nx - 1)
+    acc = 0.0
+    for j in range(4):
+        y = min(max(cy - 1 + j, 0), ny - 1)
+        row = (wx0 * f[y, xa] + wx1 * f[y, cx] + wx2 * f[y, min(cx + 1, nx - 1)]
+               + wx3 * f[y, xb])
+        acc += (wy0 if j == 0 else (wy1 if j == 1 else (wy2 if j == 2 else wy3))) * row
+    return acc
+
+
 @numba.njit(parallel=True, fastmath=True, cache=True)
 def shade(pixels, total, depth, active, cell, threshold, foam_lo, foam_scale, lut, run, strips):
     """Bilinear field → threshold → colour LUT, written into pixels[x, y]. Each thread takes
@@ -266,6 +316,8 @@ def shade(pixels, total, depth, active, cell, threshold, foam_lo, foam_scale, lu
     depth_max = lut.shape[0] - 1
     foam_max = lut.shape[1] - 1
     rim = RIM_PX
+    band = EDGE_BAND * threshold
+    field = total[0]
     inv = 1.0 / cell
     per = (ncx + strips - 1) // strips
     for s in numba.prange(strips):
@@ -301,7 +353,10 @@ def shade(pixels, total, depth, active, cell, threshold, foam_lo, foam_scale, lu
                     a = t00 + tx * (t01 - t00)
                     b = t10 + tx * (t11 - t10)
                     f = a + ty * (b - a)
-                    if f <= threshold:
+                    inside = f
+                    if abs(f - threshold) < band:          # near the outline: bicubic
+                        inside = bicubic(field, cy, c, ty, tx)
+                    if inside <= threshold or f <= 0.0:
                         run[x] = 0
                         continue
                     sa = s00 + tx * (s01 - s00)
@@ -313,6 +368,6 @@ def shade(pixels, total, depth, active, cell, threshold, foam_lo, foam_scale, lu
                     else:
                         da = d00 + tx * (d01 - d00)
                         db = d10 + tx * (d11 - d10)
-                        level = max(int((da + ty * (db - da) - 0.5) * cell), rim)
+                        level = max(int((da + ty * (db - da)) * cell), rim)
                     pixels[x, y] = lut[min(level, depth_max), foam]
                     run[x] += 1

@@ -85,3 +85,93 @@ def test_headless_command_line_writes_a_screenshot_and_frames(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "demo", "--headless", "--scene", "atlantis"],
                          capture_output=True, text=True, timeout=600)
     assert bad.returncode != 0 and "atlantis" in bad.stderr
+
+
+def mouse(kind, pos, button=1, shift=False, **extra):
+    mod = pygame.KMOD_SHIFT if shift else 0
+    if kind == pygame.MOUSEMOTION:
+        return pygame.event.Event(kind, pos=pos, rel=(0, 0), buttons=(1, 0, 0), mod=mod)
+    return pygame.event.Event(kind, pos=pos, button=button, mod=mod, **extra)
+
+
+def test_3d_scenes_open_in_the_3d_view_with_an_orbit_camera():
+    app = DemoApp(demo_scene("pool_3d"), size=(320, 240))
+    assert app.view == "3d" and app.sim.dim == 3
+    app.frame()
+    camera = app.view3d.camera
+    yaw, distance, target = camera.yaw, camera.distance, camera.target.copy()
+    for event in (mouse(pygame.MOUSEBUTTONDOWN, (160, 120)), mouse(pygame.MOUSEMOTION, (200, 110)),
+                  mouse(pygame.MOUSEBUTTONUP, (200, 110))):
+        pygame.event.post(event)
+    app.frame()
+    assert camera.yaw != yaw and app.sim.stirrer is None              # left-drag rotates
+    pygame.event.post(pygame.event.Event(pygame.MOUSEWHEEL, x=0, y=2, flipped=False, mod=0))
+    app.frame()
+    assert camera.distance < distance                                  # the wheel zooms
+    for event in (mouse(pygame.MOUSEBUTTONDOWN, (160, 120), 3), mouse(pygame.MOUSEMOTION, (180, 140)),
+                  mouse(pygame.MOUSEBUTTONUP, (180, 140), 3)):
+        pygame.event.post(event)
+    app.frame()
+    assert not np.allclose(camera.target, target)                      # right-drag pans
+    pygame.event.post(pygame.event.Event(pygame.KEYDOWN, key=pygame.K_r))
+    app.frame()
+    camera = app.view3d.camera                                         # R: scene and camera
+    assert camera.yaw == yaw and camera.distance == distance
+
+
+def test_shift_drag_stirs_at_the_depth_of_the_water_under_the_pointer():
+    app = DemoApp(demo_scene("pool_3d"), size=(320, 240))
+    app.frame()
+    x, y = 160, 150
+    assert app.view3d.renderer.depth_at(x, y) is not None              # water under the pointer
+    radius = app.stir_radius
+    pygame.event.post(pygame.event.Event(pygame.MOUSEWHEEL, x=0, y=1, flipped=False,
+                                         mod=pygame.KMOD_SHIFT))
+    pygame.event.post(mouse(pygame.MOUSEBUTTONDOWN, (x, y), shift=True))
+    app.frame()
+    assert app.stir_radius > radius                                    # Shift+wheel: the radius
+    stirrer = app.sim.stirrer
+    assert stirrer is not None and stirrer.mode == "push"
+    assert abs(stirrer.position[1] - 0.3) < 0.12                       # at the water's surface
+    start = stirrer.position.copy()
+    pygame.event.post(mouse(pygame.MOUSEMOTION, (x + 40, y)))
+    app.frame()
+    moved = app.sim.stirrer.position - start
+    right = app.view3d.camera.basis()[0]
+    assert moved @ right > 0.05                                        # along the drag, facing the camera
+    pygame.event.post(mouse(pygame.MOUSEBUTTONUP, (x + 40, y)))
+    app.frame()
+    assert app.sim.stirrer is None
+    pygame.event.post(mouse(pygame.MOUSEBUTTONDOWN, (x, y), 3, shift=True))
+    app.frame()
+    assert app.sim.stirrer.mode == "attract"                           # Shift+right-drag pulls
+
+
+def test_dim_view_and_tab_switch_between_2d_and_3d():
+    k = demo_scene("dam_break", 3)
+    assert DEMO_SCENES[k][2]["dim"] == 3
+    assert DEMO_SCENES[demo_scene("honey", 3)][1] == "honey_3d"
+    with pytest.raises(ValueError, match="3D"):
+        demo_scene("fountain", 3)
+    app = DemoApp(k, size=(320, 240), view="2d")
+    assert app.sim.dim == 3 and app.view == "2d" and app.view3d is None
+    pygame.event.post(pygame.event.Event(pygame.KEYDOWN, key=pygame.K_v))
+    app.frame()
+    assert app.view == "3d"
+    pygame.event.post(pygame.event.Event(pygame.KEYDOWN, key=pygame.K_TAB))
+    app.frame()
+    assert app.sim.dim == 2 and app.view == "2d"
+
+
+def test_headless_3d_screenshot_from_the_command_line(tmp_path):
+    shot = tmp_path / "out3d.png"
+    cmd = [sys.executable, "-m", "demo", "--headless", "--scene", "dam_break", "--dim", "3",
+           "--frames", "3", "--size", "320x240", "--screenshot", str(shot)]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    image = pygame.image.load(str(shot))
+    assert image.get_size() == (320, 240)
+    bad = subprocess.run([sys.executable, "-m", "demo", "--headless", "--scene", "fountain",
+                          "--view", "3d", "--frames", "1"], capture_output=True, text=True,
+                         timeout=600)
+    assert bad.returncode != 0 and "--view 3d" in bad.stderr

@@ -36,6 +36,7 @@ ALLOWED = {
     'python -m pip install -e ".[bench]" && python -m demo': "check",
     'python -m pip install -e ".[test]" && python -m pytest': "check",
     "python -m demo --headless --scene dam_break --frames 120 --screenshot out.png": "run",
+    "python -m demo --headless --scene dam_break --dim 3 --frames 60 --screenshot out.png": "run",
 }
 TEST_COMMAND = "python -m pytest"   # what .ci/run runs
 

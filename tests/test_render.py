@@ -136,3 +136,59 @@ def test_empty_input_leaves_the_background_and_a_block_colours_its_place_in_any_
     surface.fill(BG)
     renderer.draw(surface, nothing, nothing, camera, 0.05)
     assert np.array_equal(pygame.surfarray.array3d(surface), background)
+
+
+def field_at_pixels(renderer, camera, positions, spacing, size):
+    """The splat field of the renderer evaluated exactly at every pixel centre (w, h)."""
+    cell = renderer.cell
+    s_px = spacing * camera.scale
+    radius = max(renderer.radius * s_px / cell, 1.5)
+    weight = (s_px / cell) ** 2 / (np.pi * radius * radius / 3.0)
+    centres = camera.to_screen(positions) / cell - 0.5
+    fx = (np.arange(size[0]) + 0.5) / cell - 0.5
+    fy = (np.arange(size[1]) + 0.5) / cell - 0.5
+    field = np.zeros(size)
+    for px, py in centres:
+        q = 1.0 - ((fx[:, None] - px) ** 2 + (fy[None, :] - py) ** 2) / radius ** 2
+        field += weight * np.where(q > 0.0, q * q, 0.0)
+    return field
+
+
+def test_zoomed_in_the_outline_follows_the_field_without_steps_at_its_cells():
+    """A disc of particles seen close (18 px a spacing, 4.5 cells): the outline is the exact
+    field's iso-line to within the pixels it crosses, not a polygon of cell-sized facets."""
+    s = 0.05
+    g = np.arange(-0.3, 0.3 + 1e-9, s)
+    pts = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
+    pts = pts[np.hypot(pts[:, 0], pts[:, 1]) < 0.28] + [0.5, 0.4]
+    size = (400, 300)
+    surface = pygame.Surface(size, depth=32)
+    surface.fill(BG)
+    camera = Camera.fit((0.0, 0.0), (1.0, 0.8), size, margin=0)
+    renderer = MetaballRenderer()
+    renderer.draw(surface, pts, np.zeros_like(pts), camera, s)
+    exact = field_at_pixels(renderer, camera, pts, s, size) > renderer.threshold
+    outline = (exact != np.roll(exact, 1, 0)).sum() + (exact != np.roll(exact, 1, 1)).sum()
+    assert (water_mask(surface) != exact).sum() <= 0.05 * outline     # bilinear: 0.1
+
+
+def test_the_depth_tint_has_no_vertical_bands():
+    """A pool whose surface rises gently (8 cm a metre, crossing a field row every 12 cells):
+    the distance to the surface grows smoothly along a row, not in steps of a cell where the
+    surface crosses a row (those were the bands), and the colour along a line parallel to the
+    surface stays the same."""
+    pts = block((0.0, 0.0), (2.0, 1.0), 0.05)
+    pts[:, 1] *= 1.0 + 0.08 * pts[:, 0]
+    renderer = MetaballRenderer()
+    surface = pygame.Surface((400, 300), depth=32)
+    surface.fill(BG)
+    camera = Camera.fit((0.0, 0.0), (2.0, 1.5), (400, 300), margin=0)
+    renderer.draw(surface, pts, np.zeros_like(pts), camera, 0.05, camera.rect((0.0, 0.0), (2.0, 1.5)))
+    depth = renderer._depth[1]
+    for row in (50, 60):                                  # cells, well below the surface
+        assert np.abs(np.diff(depth[row, 5:95])).max() < 0.2     # the slope: 0.08 a cell
+    rgb = pygame.surfarray.array3d(surface).astype(np.float64).sum(axis=2)
+    xs = np.arange(20, 380)
+    line = np.stack([xs / camera.scale, 1.0 + 0.08 * xs / camera.scale - 0.5], axis=1)
+    colour = rgb[xs, camera.to_screen(line)[:, 1].astype(int)]
+    assert colour.max() - colour.min() <= 6
