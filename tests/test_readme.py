@@ -37,6 +37,7 @@ ALLOWED = {
     'python -m pip install -e ".[test]" && python -m pytest': "check",
     "python -m demo --headless --scene dam_break --frames 120 --screenshot out.png": "run",
     "python -m demo --headless --scene dam_break --dim 3 --frames 60 --screenshot out.png": "run",
+    "python -m demo.bench --particles 2000 --frames 10": "run",
 }
 TEST_COMMAND = "python -m pytest"   # what .ci/run runs
 
