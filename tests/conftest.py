@@ -27,3 +27,12 @@ def listed_pairs(nbrs, n):
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+@pytest.fixture(scope="module")
+def pygame_display():
+    """A tiny display, so that renderers can convert surfaces to its pixel format."""
+    import pygame          # optional at import time: only the render tests need it
+    pygame.display.init()
+    pygame.display.set_mode((8, 8))
+    yield

@@ -8,11 +8,7 @@ from demo.render import FOAM, Camera, MetaballRenderer
 BG = (10, 10, 10)
 
 
-@pytest.fixture(scope="module", autouse=True)
-def display():
-    pygame.display.init()
-    pygame.display.set_mode((8, 8))
-    yield
+pytestmark = pytest.mark.usefixtures("pygame_display")
 
 
 def block(lo, hi, spacing):

@@ -13,11 +13,7 @@ from systems.core.components import Position, Velocity
 BG = (10, 10, 10)
 
 
-@pytest.fixture(scope="module", autouse=True)
-def display():
-    pygame.display.init()
-    pygame.display.set_mode((8, 8))
-    yield
+pytestmark = pytest.mark.usefixtures("pygame_display")
 
 
 def sphere_points(radius, n):
