@@ -39,6 +39,8 @@ def bucket(sx, sy, sr, width, band, starts):
     """Counting sort of the drawn particles into bands of ``band`` rows (a particle goes into
     every band its disc touches): returns ``order``; band b's particles are
     order[starts[b]:starts[b + 1]]."""
+    # the band range is written out in both passes: a shared inline helper returning it
+    # measured 0.65 ms slower a frame at 20,000 particles (bench --render --view 3d)
     nb = starts.shape[0] - 1
     starts[:] = 0
     n = sx.shape[0]
