@@ -6,10 +6,13 @@
 """
 from systems.core import materials, runtime  # runtime first: the OpenMP environment before numba
 
+from systems.core.regions import Ball, Box, Circle, Sphere
+
 from . import measures, presets, scenes
 from .embedding import embed
 from .schedule import StepInfo
 from .simulation import Simulation
+from .snapshot import SnapshotError
 
 __all__ = ["Simulation", "embed", "scenes", "materials", "measures", "presets", "StepInfo",
-           "runtime"]
+           "runtime", "Box", "Ball", "Circle", "Sphere", "SnapshotError"]

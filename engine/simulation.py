@@ -26,13 +26,14 @@ from systems.xsph import XSPH
 
 from .body import FluidBody
 from .effects import Effects
+from .game_api import GameAPI
 from .material_set import MaterialSet
 from .schedule import FluidProcessor, StepInfo
 from .settings import Settings, resolve
 from .signal_speed import SignalSpeed
 
 
-class Simulation:
+class Simulation(GameAPI):
     """A box of SPH fluid (SI units: m, s, kg/m³, Pa·s).
 
     Parameters
@@ -278,8 +279,7 @@ class Simulation:
         """Advance one frame of ``frame_dt`` seconds in CFL-limited substeps (see
         engine.schedule); returns what was done. ``time`` grows by ``info.simulated``."""
         frame_dt = checks.number("frame_dt", frame_dt, non_negative=True)
-        with self._body.in_world():
-            return self._processor.process(frame_dt)
+        return self._processor.process(frame_dt)     # it runs in the body's world itself
 
     def tick(self, name: str, dt: float = 0.0):
         """Run the one system ``name`` (a key of systems.REGISTRY) once, in this simulation's

@@ -34,6 +34,10 @@ MODULES = (
     "gravity_turn",
     "obstacle",
     "surface_tension",
+    "impulse",
+    "blast",
+    "trigger",
+    "splash",
     "integrate",
     "collision",
 )

@@ -1,0 +1,85 @@
+"""What a game asks of and does to the water, beyond building and stepping it: queries,
+impulses, triggers, snapshots. ``Simulation`` inherits these; each is a one-line hand-off to
+the module that owns it, so this file stays a table of contents.
+
+* queries — ``engine.queries`` (SPH interpolation at arbitrary points through the neighbour grid);
+* impulses — the ``impulse`` and ``blast`` effects (systems/impulse.py, systems/blast.py),
+  queued and applied at the start of the next substep;
+* triggers — the ``trigger`` effect (systems/trigger.py): regions that dispatch esper events
+  ``fluid_entered`` / ``fluid_left`` in the caller's world after the frame;
+* snapshots — ``engine.snapshot`` (in memory, and versioned ``.npz`` files).
+"""
+from systems.core.regions import Ball, Box
+from systems.registry import EFFECTS
+
+from . import queries
+from . import snapshot as snapshots
+
+
+class GameAPI:
+    """Mixin of ``engine.simulation.Simulation``: see the module docstring."""
+
+    # --- queries -------------------------------------------------------------------------
+    def sample(self, points) -> queries.Sample:
+        """Density (kg/m³), velocity (m/s), pressure (Pa) and wetness (0 in air, 1 in the
+        bulk) at each of the (M, dim) ``points``, Shepard-normalised SPH interpolation of the
+        particles within h; points with no particle within h read 0 (velocity 0, wetness 0).
+        Costs O(M × neighbours), not O(N)."""
+        return queries.sample(self, points)
+
+    def surface_height(self, x):
+        """Height (m) of the free surface above each ``x`` (2D: (M,) x; 3D: (M, 2) (x, z)):
+        the highest level where the wetness crosses ½, NaN where there is no water."""
+        return queries.surface_height(self, x)
+
+    def amount_in(self, region) -> queries.Amount:
+        """Count, rest volume (m³; m² in 2D), mass (kg) and mean velocity (m/s) of the
+        particles whose centres lie in ``region`` (a Box, Circle or Sphere)."""
+        return queries.amount_in(self, region)
+
+    # --- impulses ------------------------------------------------------------------------
+    def apply_impulse(self, region, delta_v):
+        """Add ``delta_v`` (m/s) to the velocity of every particle in ``region`` at the start
+        of the next substep. Several impulses in one frame all apply, in order."""
+        return EFFECTS["impulse"].attach(self, region=region, delta_v=delta_v)
+
+    def blast(self, centre, radius: float, strength: float):
+        """A radial kick at the start of the next substep: particles within ``radius`` m of
+        ``centre`` gain ``strength`` (m/s) × (1 − r/radius) away from it."""
+        return EFFECTS["blast"].attach(self, centre=centre, radius=radius, strength=strength)
+
+    # --- triggers ------------------------------------------------------------------------
+    def add_trigger(self, region, threshold: float, **params):
+        """A trigger over ``region``: after each frame it records the fluid inside, and it
+        dispatches ``fluid_entered`` / ``fluid_left`` (esper events, in the caller's world)
+        when the rest volume inside crosses ``threshold`` m³ (m² in 2D); see
+        systems/trigger.py for the hysteresis and the handlers' arguments. Returns it."""
+        return EFFECTS["trigger"].attach(self, region=region, threshold=threshold, **params)
+
+    def remove_trigger(self, trigger):
+        """Delete ``trigger`` (as returned by ``add_trigger``)."""
+        EFFECTS["trigger"].remove(self, trigger)
+
+    # --- snapshots -----------------------------------------------------------------------
+    def snapshot(self) -> snapshots.Snapshot:
+        """The whole state, copied in memory (for rollback and checkpoints): ``restore`` it
+        to continue exactly as from here."""
+        return snapshots.take(self)
+
+    def restore(self, snap: snapshots.Snapshot):
+        """Put the state of ``snap`` (from ``snapshot()`` of this simulation or one built
+        the same way) back."""
+        snapshots.restore(self, snap)
+
+    def save(self, path):
+        """Write the whole state to ``path``, a versioned ``.npz`` (``Simulation.load``)."""
+        snapshots.save(self, path)
+
+    @classmethod
+    def load(cls, path):
+        """A Simulation continued from a file ``save`` wrote: bit for bit as the saved one
+        would have continued. A file that is not one raises ``engine.SnapshotError``."""
+        return snapshots.load(cls, path)
+
+
+__all__ = ["GameAPI", "Box", "Ball"]

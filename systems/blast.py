@@ -1,0 +1,1 @@
+"""blast effect (to be written)."""

@@ -1,0 +1,1 @@
+"""impulse effect (to be written)."""

@@ -1,0 +1,1 @@
+"""splash effect (to be written)."""

@@ -1,0 +1,1 @@
+"""trigger effect (to be written)."""
