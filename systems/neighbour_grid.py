@@ -21,6 +21,7 @@ class NeighbourGrid(esper.Processor):
             n = fluid.count
             sort_by_cell(pos.data, n, grid.origin, grid.inv_cell, grid.dims, grid.start,
                          grid.fill, grid.scratch_cell, grid.order)
+            grid.sorted_rows = n
             for comp in esper.components_for_entity(ent):
                 if isinstance(comp, ParticleArray) and not comp.recomputed:
                     reorder(comp, grid, n)

@@ -208,6 +208,9 @@ class CellGrid:
     scratch_cell: np.ndarray     # (capacity,) int32 scratch: each row's cell
     order: np.ndarray            # (capacity,) int32: sorted row k came from row order[k]
     spares: dict = field(default_factory=dict)   # (dtype, row shape) -> scratch array
+    # rows 0..sorted_rows-1 are the ones ``start`` describes (set by NeighbourGrid; rows added
+    # since lie after them); −1 when rows were removed or replaced since, so ``start`` is stale
+    sorted_rows: int = -1
 
 
 @dataclass(eq=False)

@@ -78,6 +78,8 @@ def remove(components, keep):
     for comp in _find(components, ParticleArray):
         comp.data[:kept] = comp.data[:n][keep]
     fluid.count = kept
+    for grid in _find(components, CellGrid):
+        grid.sorted_rows = -1          # the rows moved: the cell starts no longer describe them
     return n - kept
 
 
