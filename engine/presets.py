@@ -24,6 +24,12 @@ slow motion in every frame from the 18th on (its surge at 5–12 m/s), so those 
 simulate 0.74 s and the next 60 only 0.44 s.
 """
 
+# what ``Simulation()`` gets when neither ``solver`` nor ``preset`` is named: the game preset
+# (the accuracy table, docs/performance.md: at 5,000 particles fast takes 17 ms a frame at
+# 2 % density error, balanced 55 ms at 0.2 %, WCSPH 319 ms at 0.1 %). A named solver keeps
+# its own defaults (SOLVER_DEFAULTS), not the preset's.
+DEFAULT_PRESET = "fast"
+
 PRESETS = {
     # relaxation 0.15 (PBF's default 1 halves each Jacobi step): measured, pool of 20,000
     # stirred: mean compression 4.7 → 3.0 %; the same pool still (6,000, 3 s): 5.2 → 2.9 %,

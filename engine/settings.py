@@ -15,7 +15,7 @@ from systems.core.materials import FluidMaterial
 from systems.core.materials import material as resolve_material
 from systems.viscosity_force import VISCOSITY_SOLVERS
 
-from .presets import PRESETS, SOLVER_DEFAULTS
+from .presets import DEFAULT_PRESET, PRESETS, SOLVER_DEFAULTS
 from .schedule import SOLVERS, solver_settings_class
 
 STANDARD_GRAVITY = 9.81          # m/s²
@@ -69,9 +69,11 @@ def resolve(dim, domain, spacing, solver, preset, h, material, gravity, cfl, max
     if np.any(box < 2.0 * spacing):
         raise ValueError(f"domain {box.tolist()} is smaller than two spacings ({spacing} m)")
     chosen: dict[str, Any] = {}
+    if preset is None and solver is None:
+        preset = DEFAULT_PRESET
     if preset is not None:
         chosen = dict(PRESETS[checks.choice("preset", preset, PRESETS)])
-    solver = solver if solver is not None else chosen.get("solver", "wcsph")
+    solver = solver if solver is not None else chosen["solver"]
     checks.choice("solver", solver, SOLVERS)
     if chosen.get("solver", solver) != solver:   # another solver: the preset's knobs don't apply
         chosen = {}

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import engine
-from engine import Simulation, materials, scenes
+from engine import Simulation, materials, presets, scenes
 
 
 def snapshot(sim):
@@ -26,15 +26,28 @@ def test_the_documented_api():
     sim.positions[:] = -1                     # a copy: the simulation is untouched
     assert sim.positions.min() >= 0
     assert set(scenes.SCENES) >= {"dam_break", "pool_at_rest"}
-    assert scenes.build("dam_break", spacing=0.1).count == 10 * 20
-    assert scenes.dam_break(dim=3, spacing=0.1).count == 10 * 20 * 6
+    assert scenes.build("dam_break", spacing=0.1, solver="wcsph").count == 10 * 20
+    assert scenes.dam_break(dim=3, spacing=0.1, solver="wcsph").count == 10 * 20 * 6
 
 
 def test_particles_sets_the_spacing_for_about_that_many():
-    sim = scenes.build("dam_break", particles=5000)
+    sim = scenes.build("dam_break", particles=5000, solver="wcsph")
     assert 5000 <= sim.count < 1.03 * 5000
-    sim = scenes.build("dam_break", particles=8000, dim=3)
+    sim = scenes.build("dam_break", particles=8000, dim=3, solver="wcsph")
     assert 8000 <= sim.count < 1.1 * 8000
+
+
+def test_the_default_is_the_game_preset_and_a_named_solver_keeps_its_own_defaults():
+    sim = Simulation()
+    assert (sim.preset, sim.solver) == (presets.DEFAULT_PRESET, "pbf") == ("fast", "pbf")
+    assert (sim.cfl, sim.max_substeps) == (0.5, 4)
+    assert sim.solver_settings.iterations == 4
+    dfsph = Simulation(solver="dfsph")          # not the fast preset's, nor balanced's
+    assert dfsph.preset is None
+    assert (dfsph.cfl, dfsph.max_substeps) == (presets.SOLVER_DEFAULTS["dfsph"]["cfl"],
+                                               presets.SOLVER_DEFAULTS["dfsph"]["max_substeps"])
+    assert Simulation(solver="wcsph").solver == "wcsph"
+    assert scenes.build("dam_break", spacing=0.1).solver == "pbf"
 
 
 def test_water_is_the_default_material_with_viscosity_on():
@@ -45,13 +58,13 @@ def test_water_is_the_default_material_with_viscosity_on():
 
 def test_custom_stiffness_fixes_the_sound_speed():
     honey = materials.FluidMaterial("stiff", 1400.0, viscosity=1.0, stiffness=400.0)
-    sim = Simulation(domain=(1.0, 1.0), spacing=0.05, material=honey)
+    sim = Simulation(domain=(1.0, 1.0), spacing=0.05, material=honey, solver="wcsph")
     sim.add_block((0, 0), (0.5, 0.5))
     assert sim.sound_speed == pytest.approx(20.0)
 
 
 def test_a_block_partly_outside_is_clipped_and_one_wholly_outside_raises():
-    sim = Simulation(domain=(1.0, 1.0), spacing=0.1)
+    sim = Simulation(domain=(1.0, 1.0), spacing=0.1, solver="wcsph")
     assert sim.add_block((-0.5, -0.5), (0.5, 0.5)) == 25
     assert sim.positions.min() > 0
     before = snapshot(sim)
@@ -124,7 +137,7 @@ def bad_calls(sim):
 
 
 def test_bad_calls_name_the_problem_and_change_nothing():
-    sim = Simulation(domain=(1.0, 1.0), spacing=0.05)
+    sim = Simulation(domain=(1.0, 1.0), spacing=0.05, solver="wcsph")
     sim.add_block((0.0, 0.0), (0.5, 0.5))
     sim.step(1 / 60)
     before = snapshot(sim)

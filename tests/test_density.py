@@ -12,7 +12,7 @@ from systems.core.kernels import constants
 @pytest.mark.parametrize("density_kernel", ["spiky", "poly6"])
 def test_filled_box_is_at_rest_density_up_to_the_walls(dim, density_kernel):
     box = (0.5, 0.4, 0.3)[:dim]
-    sim = Simulation(dim=dim, domain=box, spacing=0.05, density_kernel=density_kernel)
+    sim = Simulation(dim=dim, domain=box, spacing=0.05, density_kernel=density_kernel, solver="wcsph")
     sim.add_block((0.0,) * dim, box)
     sim.tick("neighbour_grid")
     sim.tick("density")
@@ -35,7 +35,7 @@ def brute_force_density(sim):
 @pytest.mark.parametrize("dim", [2, 3])
 def test_density_equals_brute_force_summation(dim, rng):
     box = np.array([0.6, 0.5, 0.4][:dim])
-    sim = Simulation(dim=dim, domain=box, spacing=0.05)
+    sim = Simulation(dim=dim, domain=box, spacing=0.05, solver="wcsph")
     sim.add_particles(rng.uniform(0, 1, (400, dim)) * box)
     sim.tick("neighbour_grid")
     sim.tick("density")

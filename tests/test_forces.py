@@ -12,7 +12,7 @@ def free_blob(dim, rng, gamma="linear"):
     box = (2.0,) * dim
     sim = Simulation(dim=dim, domain=box, spacing=0.05, state_equation=gamma,
                      artificial_viscosity=0.1,
-                     material=materials.FluidMaterial("syrup", 1000.0, viscosity=5.0))
+                     material=materials.FluidMaterial("syrup", 1000.0, viscosity=5.0), solver="wcsph")
     pos = 0.7 + rng.uniform(0, 0.6, (300 if dim == 2 else 600, dim))
     sim.add_particles(pos, rng.normal(0, 1.0, pos.shape))
     sim.tick("neighbour_grid")
@@ -48,7 +48,7 @@ def test_tait_pressure_force_conserves_momentum_too(rng):
 
 def test_pressure_pushes_a_compressed_pair_apart():
     sim = Simulation(dim=2, domain=(1.0, 1.0), spacing=0.05, gravity=(0.0, 0.0),
-                     artificial_viscosity=0.0)
+                     artificial_viscosity=0.0, solver="wcsph")
     sim.add_particles([[0.5, 0.5], [0.52, 0.5]] + [[0.5 + 0.01 * k, 0.51] for k in range(3)])
     sim.tick("neighbour_grid")
     sim.tick("density")
@@ -60,7 +60,7 @@ def test_pressure_pushes_a_compressed_pair_apart():
 
 def test_viscosity_slows_relative_motion():
     sim = Simulation(dim=2, domain=(1.0, 1.0), spacing=0.05, gravity=(0.0, 0.0),
-                     material=materials.FluidMaterial("oil", 900.0, viscosity=1.0))
+                     material=materials.FluidMaterial("oil", 900.0, viscosity=1.0), solver="wcsph")
     sim.add_particles([[0.5, 0.5], [0.5, 0.55]], [[1.0, 0.0], [-1.0, 0.0]])
     sim.tick("neighbour_grid")
     sim.tick("density")
@@ -72,7 +72,7 @@ def test_viscosity_slows_relative_motion():
 
 def test_tait_state_equation_pressure_is_tait():
     sim = Simulation(dim=2, domain=(1.0, 1.0), spacing=0.05, state_equation="tait",
-                     sound_speed=20.0)
+                     sound_speed=20.0, solver="wcsph")
     sim.add_block((0.3, 0.3), (0.7, 0.7))
     sim.tick("neighbour_grid")
     sim.tick("density")
@@ -87,7 +87,7 @@ def test_still_pool_settles_to_hydrostatic_pressure():
     middle 60 % of the depth: the top rows are under-dense (kernel deficit at the free surface)
     and the layer next to the floor reads high (the Akinci wall force; see README, limits)."""
     depth = 1.0
-    sim = scenes.pool_at_rest(width=1.0, depth=depth, spacing=0.05)
+    sim = scenes.pool_at_rest(width=1.0, depth=depth, spacing=0.05, solver="wcsph")
     for _ in range(120):
         sim.step(1 / 60)
     bands = [(0.2, 0.4), (0.4, 0.6), (0.6, 0.8)]

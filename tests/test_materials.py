@@ -93,7 +93,7 @@ def test_a_box_half_honey_half_water_is_at_each_ones_rest_density(dim):
     """Solenthaler & Pajarola's number density: every particle at its own ρ0 up to the walls
     and across the interface (Σ mⱼ W would put the interface rows 10–20 % off)."""
     box = (0.5, 0.4, 0.3)[:dim]
-    sim = Simulation(dim=dim, domain=box, spacing=0.05)
+    sim = Simulation(dim=dim, domain=box, spacing=0.05, solver="wcsph")
     sim.add_block((0.0,) * dim, (0.5, 0.2) + box[2:])
     sim.add_block((0.0, 0.2) + (0.0,) * (dim - 2), box, material="honey")
     sim.tick("neighbour_grid")
@@ -106,7 +106,7 @@ def test_densities_now_measures_what_the_density_system_computes(rng):
     """measures.densities_now takes the number density too: right after the Density system has
     run it gives back sim.densities, at the walls and across the interface (Σ mⱼ W, which it
     took before, was up to 6 % off in a third of the rows)."""
-    for sim in (two_layers("dfsph"), jittered(rng, 2, 0.05)):
+    for sim in (two_layers("dfsph"), jittered(rng, 2, 0.05, solver="wcsph")):
         sim.tick("neighbour_grid")
         sim.tick("density")
         assert sim.components_of(Phase) is not None
@@ -176,7 +176,7 @@ def snapshot(sim):
 
 
 def test_bad_materials_are_refused_naming_the_problem_and_change_nothing():
-    sim = Simulation(domain=(1.0, 1.0), spacing=0.05)
+    sim = Simulation(domain=(1.0, 1.0), spacing=0.05, solver="wcsph")
     sim.add_block((0.0, 0.0), (1.0, 0.3))
     before = snapshot(sim)
     for call, message in [

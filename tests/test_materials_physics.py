@@ -18,7 +18,7 @@ from test_materials import SOLVERS, SYRUP, by_id, jittered, two_layers
 
 
 def mixed_blob(rng, dim=2):
-    sim = jittered(rng, dim, 0.05, artificial_viscosity=0.1, viscosity_solver="explicit")
+    sim = jittered(rng, dim, 0.05, artificial_viscosity=0.1, viscosity_solver="explicit", solver="wcsph")
     sim.tick("neighbour_grid")
     sim.tick("density")
     return sim

@@ -9,7 +9,7 @@ from systems.core.components import BoundaryNeighbours, BoundaryParticles, Fluid
 
 
 def sim_with(positions, dim, domain, spacing=0.05, velocities=None):
-    sim = Simulation(dim=dim, domain=domain, spacing=spacing)
+    sim = Simulation(dim=dim, domain=domain, spacing=spacing, solver="wcsph")
     sim.add_particles(positions, velocities)
     sim.tick("neighbour_grid")
     return sim
@@ -60,14 +60,14 @@ def test_lists_wider_than_a_cell_equal_brute_force(dim, reach, rng):
 def test_pairs_at_exactly_h_are_decided_as_brute_force(rng):
     """A lattice whose spacing is h/2: many pairs sit at distance h, within an ulp."""
     spacing = 0.05
-    sim = Simulation(dim=2, domain=(1.0, 1.0), spacing=spacing)
+    sim = Simulation(dim=2, domain=(1.0, 1.0), spacing=spacing, solver="wcsph")
     sim.add_block((0.0, 0.0), (1.0, 1.0))
     sim.tick("neighbour_grid")
     check_lists(sim)
 
 
 def test_stride_grows_when_particles_crowd():
-    sim = Simulation(dim=2, domain=(1.0, 1.0), spacing=0.05)
+    sim = Simulation(dim=2, domain=(1.0, 1.0), spacing=0.05, solver="wcsph")
     before = sim.component(FluidNeighbours).index.shape[1]
     sim.add_particles(np.full((before * 3, 2), 0.5))
     sim.tick("neighbour_grid")
@@ -96,4 +96,4 @@ def test_a_box_needing_more_grid_cells_than_int32_holds_is_refused_by_name():
     """The grid's starts and sort order are int32 (systems.core.grid.INDEX): a box of more than
     2³¹ cells gets a clear error, not an overflow in a kernel."""
     with pytest.raises(ValueError, match="grid cells"):
-        Simulation(dim=3, domain=(100.0, 100.0, 100.0), spacing=0.005)
+        Simulation(dim=3, domain=(100.0, 100.0, 100.0), spacing=0.005, solver="wcsph")

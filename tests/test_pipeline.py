@@ -35,7 +35,7 @@ def test_dam_break_runs_with_its_front_behind_ritters_bound(dim, spacing, second
     """Front = the largest x of any particle (sensitive to one splashed particle, which makes
     the bound a strict test)."""
     sim = scenes.dam_break(spacing=spacing, dim=dim, column_width=0.5, column_height=1.0,
-                           tank_width=2.0, tank_height=1.5, tank_depth=0.3)
+                           tank_width=2.0, tank_height=1.5, tank_depth=0.3, solver="wcsph")
     n = sim.count
     scale = dam_break_time_scale(0.5)
     ids = set(sim.ids.tolist())
@@ -49,7 +49,7 @@ def test_dam_break_runs_with_its_front_behind_ritters_bound(dim, spacing, second
 
 
 def test_step_integrates_the_whole_frame_in_cfl_substeps():
-    sim = scenes.dam_break(spacing=0.05)
+    sim = scenes.dam_break(spacing=0.05, solver="wcsph")
     info = sim.step(1 / 60)
     assert not info.slow_motion
     assert info.simulated == pytest.approx(1 / 60, rel=1e-12)
@@ -60,7 +60,7 @@ def test_step_integrates_the_whole_frame_in_cfl_substeps():
 
 
 def test_a_frame_the_cap_cannot_cover_runs_in_slow_motion():
-    sim = scenes.dam_break(spacing=0.05, max_substeps=5)
+    sim = scenes.dam_break(spacing=0.05, max_substeps=5, solver="wcsph")
     info = sim.step(1 / 60)
     assert info.slow_motion and info.substeps == 5
     assert 0 < info.simulated < 1 / 60
@@ -71,7 +71,7 @@ def test_a_frame_the_cap_cannot_cover_runs_in_slow_motion():
 
 
 def test_timings_name_every_system_that_ran_and_only_those():
-    sim = scenes.dam_break(spacing=0.1)
+    sim = scenes.dam_break(spacing=0.1, solver="wcsph")
     sim.step(1 / 60)
     assert list(sim.timings) == SYSTEMS
     from systems.registry import REGISTRY
@@ -85,7 +85,7 @@ def test_timings_name_every_system_that_ran_and_only_those():
                                       + SYSTEMS[3:5] + stage(CONSTRAINTS) + SYSTEMS[5:])
     assert all(ms >= 0 for ms in sim.timings.values())
     dry = Simulation(domain=(1.0, 1.0), spacing=0.05,
-                     material=materials.FluidMaterial("inviscid", 1000.0, viscosity=0.0))
+                     material=materials.FluidMaterial("inviscid", 1000.0, viscosity=0.0), solver="wcsph")
     dry.add_block((0, 0), (0.5, 0.5))
     dry.step(1 / 60)
     assert "viscosity_force" not in dry.timings and "viscosity_implicit" not in dry.timings
@@ -112,13 +112,13 @@ def test_state_is_bit_identical_with_one_and_two_threads(solver):
 
 
 def test_a_second_scene_compiles_nothing():
-    first = scenes.dam_break(spacing=0.1)
+    first = scenes.dam_break(spacing=0.1, solver="wcsph")
     first.step(1 / 60)
     kernels = [obj for mod in (systems.density, systems.pressure_force, systems.viscosity_force,
                                systems.integrate, systems.collision, systems.core.grid)
                for obj in vars(mod).values() if isinstance(obj, numba.core.registry.CPUDispatcher)]
     before = {k: len(k.signatures) for k in kernels}
-    second = scenes.pool_at_rest(spacing=0.04, width=1.3)
+    second = scenes.pool_at_rest(spacing=0.04, width=1.3, solver="wcsph")
     second.add_particles([[0.3, 1.0]])           # grows capacity
     for _ in range(2):
         second.step(1 / 30)
@@ -135,7 +135,7 @@ class CountingGameProcessor(esper.Processor):
 
 def test_embedding_runs_game_processors_once_per_frame_and_fluid_substeps_inside():
     log = []
-    sim = scenes.dam_break(spacing=0.1)
+    sim = scenes.dam_break(spacing=0.1, solver="wcsph")
     previous = esper.current_world
     esper.switch_world("test-game")
     try:
@@ -159,7 +159,7 @@ def test_step_restores_the_callers_world():
     previous = esper.current_world
     esper.switch_world("someone-elses")
     try:
-        sim = scenes.dam_break(spacing=0.1)
+        sim = scenes.dam_break(spacing=0.1, solver="wcsph")
         sim.step(1 / 60)
         assert esper.current_world == "someone-elses"
     finally:
@@ -168,7 +168,7 @@ def test_step_restores_the_callers_world():
 
 
 def test_stirrer_pushes_water_along_its_motion_and_costs_nothing_when_gone():
-    sim = scenes.pool_at_rest(width=1.0, depth=0.5, spacing=0.05)
+    sim = scenes.pool_at_rest(width=1.0, depth=0.5, spacing=0.05, solver="wcsph")
     sim.step(1 / 60)
     assert "stir" not in sim.timings
     sim.stir((0.5, 0.25), velocity=(2.0, 0.0), radius=0.2)
@@ -183,7 +183,7 @@ def test_stirrer_pushes_water_along_its_motion_and_costs_nothing_when_gone():
 
 
 def test_attracting_stirrer_pulls_water_towards_it():
-    sim = scenes.pool_at_rest(width=1.0, depth=0.5, spacing=0.05)
+    sim = scenes.pool_at_rest(width=1.0, depth=0.5, spacing=0.05, solver="wcsph")
     sim.stir((0.8, 0.3), radius=0.4, mode="attract")
     before = np.linalg.norm(sim.positions - [0.8, 0.3], axis=1)
     ids = sim.ids

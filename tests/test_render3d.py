@@ -98,7 +98,7 @@ def test_a_ball_gives_a_hemisphere_of_depth_the_thickest_at_its_centre_normals_o
 
 
 def lattice_pool():
-    return scenes.pool_at_rest(width=1.0, depth=0.3, spacing=0.05, tank_depth=1.0, dim=3)
+    return scenes.pool_at_rest(width=1.0, depth=0.3, spacing=0.05, tank_depth=1.0, dim=3, solver="wcsph")
 
 
 def test_a_still_lattice_pool_seen_from_above_is_one_even_colour():
@@ -169,7 +169,7 @@ def test_the_tank_and_floor_are_drawn_and_the_water_hides_the_back_edges():
 
 
 def test_the_view_cannot_write_to_the_simulation():
-    sim = scenes.dam_break(dim=3, spacing=0.1, tank_depth=0.4)
+    sim = scenes.dam_break(dim=3, spacing=0.1, tank_depth=0.4, solver="wcsph")
     sim.step(1 / 60)
     pos, vel, phase = fluid_views(sim)
     assert phase is None

@@ -58,7 +58,7 @@ def test_dam_break_front_stays_behind_ritters_bound(solver):
 def test_switching_solver_changes_nothing_else(solver):
     """Same particles, materials and walls; the only difference in the state is WCSPH's
     hydrostatic start, which compresses the column's rows (by under a tenth of a spacing)."""
-    base = scenes.dam_break(spacing=0.1)
+    base = scenes.dam_break(spacing=0.1, solver="wcsph")
     other = scenes.dam_break(spacing=0.1, solver=solver)
     for name in ("velocities", "masses", "ids"):
         np.testing.assert_array_equal(getattr(base, name), getattr(other, name))
@@ -199,4 +199,4 @@ def test_any_knob_given_overrides_the_preset():
     with pytest.raises(ValueError, match="dfsph option"):
         Simulation(solver="dfsph", solver_options=dict(iterations=3))
     with pytest.raises(ValueError, match="wcsph takes no solver_options"):
-        Simulation(solver_options=dict(tolerance=1.0))
+        Simulation(solver_options=dict(tolerance=1.0), solver="wcsph")
