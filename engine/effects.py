@@ -30,7 +30,8 @@ class Effects:
             attached = EFFECTS[name].attach(sim, **params)
         except TypeError as error:
             raise TypeError(f"effect {name!r}: {error}") from None
-        self.names.append(name)
+        if not getattr(EFFECTS[name], "one_shot", False):     # a kick is not kept as an effect
+            self.names.append(name)
         return attached
 
     def stir(self, position, velocity, radius, strength, mode):

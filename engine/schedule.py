@@ -3,11 +3,17 @@
 One tick, read top to bottom::
 
     FluidProcessor.process(frame_dt)          # once per game frame (esper.process or sim.step)
-      for each substep (CFL-sized, see below):
-        for name in SUBSTEP (the solver's pressure systems in place of PRESSURE):
-          REGISTRY[name].process(dt)          # systems/<name>.py → its @njit kernel
+      in the body's own world:
+        for each substep (CFL-sized, see below):
+          for name in SUBSTEP (the solver's pressure systems in place of PRESSURE):
+            REGISTRY[name].process(dt)        # systems/<name>.py → its @njit kernel
+        if the frame simulated, for each system with stage = FRAME (triggers, splashes):
+          REGISTRY[name].process(simulated)   # reads the water once a frame, queues events
+      back in the caller's world (the game's):
+        esper.dispatch_event(name, *args)     # each event queued in the body's Outbox
 
-A system whose components no entity has is skipped, so a scene pays nothing for what it lacks.
+A system whose components no entity has is skipped, so a scene pays nothing for what it lacks:
+without triggers or splashes no FRAME system runs and no Outbox exists, so none is dispatched.
 
 Frame → substeps. Each substep's dt is ``λ h / (c + |v|max)`` (λ = ``StepControl.cfl``, h the
 kernel support, c the WCSPH sound speed — for incompressible solvers √(2 g H), the speed a fall
@@ -29,8 +35,9 @@ from typing import NamedTuple
 import esper
 import numpy as np
 
-from systems.core.components import WCSPH, Fluid, Gravity, Kernel, StepControl, Stirrer, Velocity
-from systems.core.stages import CONSTRAINTS, DIVERGENCE, FORCES, PRESSURE, SLOTS, SOURCES
+from systems.core.components import (WCSPH, Fluid, Gravity, Kernel, Outbox, StepControl, Stirrer,
+                                     Velocity)
+from systems.core.stages import CONSTRAINTS, DIVERGENCE, FORCES, FRAME, PRESSURE, SLOTS, SOURCES
 from systems.integrate import max_speed
 from systems.registry import REGISTRY
 
@@ -82,7 +89,8 @@ class FluidProcessor(esper.Processor):
     It always runs its systems inside its own body's world (``world``), whichever world called
     it: several simulations embedded in one game world each step only their own body, once per
     frame, exactly as they would alone. A frame of zero length (a paused game) advances
-    nothing; a negative, NaN or infinite one raises a ValueError.
+    nothing; a negative, NaN or infinite one raises a ValueError. The events its systems
+    queued during the frame are dispatched after it, in the world that called it.
     """
 
     def __init__(self, solver: str, frame_dt: float = 1.0 / 60.0, world: str | None = None):
@@ -90,6 +98,7 @@ class FluidProcessor(esper.Processor):
         self.world = world          # the body's own world; None: whichever is current
         self.frame_dt = frame_dt
         self.systems = [REGISTRY[name]() for name in substep_names(solver)]
+        self.frame_systems = [REGISTRY[name]() for name in frame_names()]
         self.max_speed = max_speed
         self.time = 0.0
         self.carried = 0.0          # frame time too short to simulate, added to the next frame
@@ -107,9 +116,13 @@ class FluidProcessor(esper.Processor):
             self.last_step = StepInfo(0.0, 0.0, 0, False)
             return self.last_step
         if self.world is None or esper.current_world == self.world:
-            return self._advance(frame_dt)
-        with WorldSwitch(self.world):
-            return self._advance(frame_dt)
+            info, events = self._advance(frame_dt), take_events()
+        else:
+            with WorldSwitch(self.world):
+                info, events = self._advance(frame_dt), take_events()
+        for name, event_args in events:       # in the caller's world: its handlers
+            esper.dispatch_event(name, *event_args)
+        return info
 
     def _advance(self, frame_dt):
         active = [s for s in self.systems if esper.get_components(*s.requires)]
@@ -144,6 +157,11 @@ class FluidProcessor(esper.Processor):
             simulated += dt
             substeps += 1
         self.time += simulated
+        for system in self.frame_systems:     # once a frame, after the substeps
+            if substeps and esper.get_components(*system.requires):
+                t0 = time.perf_counter()
+                system.process(simulated)
+                totals[system.name] = time.perf_counter() - t0
         self.timings = {name: 1e3 * s for name, s in totals.items()}
         self.last_step = StepInfo(float(frame_dt), simulated, substeps, remaining > 0.0)
         return self.last_step
@@ -160,6 +178,18 @@ def substep_names(solver: str) -> list[str]:
     for name in SUBSTEP:
         names.extend(slots.get(name, ()) if name in SLOTS else (name,))
     return names
+
+
+def frame_names() -> list[str]:
+    """The systems that run once at the end of a frame (``stage = FRAME``), in registration
+    order."""
+    return [n for n, cls in REGISTRY.items() if getattr(cls, "stage", None) == FRAME]
+
+
+def take_events() -> list:
+    """The events queued in the current world's Outbox (systems.core.components), emptied:
+    one cached esper lookup, an empty list where no trigger or splash ever made one."""
+    return [event for _, outbox in esper.get_component(Outbox) for event in outbox.take()]
 
 
 def solver_settings_class(solver: str):
@@ -189,7 +219,7 @@ def substep_limit(bodies) -> float:
         limit = min(limit, control.max_dt, control.viscous_dt)
         eos = esper.try_component(ent, WCSPH)
         signal = ((eos.sound_speed if eos is not None else control.signal_speed)
-                  + max(control.max_speed, control.source_speed))
+                  + max(control.max_speed + control.kick_speed, control.source_speed))
         if signal > 0.0:
             limit = min(limit, control.cfl * kernel.h / signal)
         gravity = esper.try_component(ent, Gravity)

@@ -7,7 +7,8 @@ Each system is an ``esper.Processor`` with a ``name`` and the tuple of component
 entirely when no entity does. Where it runs: the core systems are named in
 ``engine.schedule.SUBSTEP``; an effect's system says ``stage = SOURCES`` (systems.core.stages) (adds, removes or
 moves things, start of the substep), ``FORCES`` (a non-pressure force) or ``CONSTRAINTS``
-(keeps particles out of places, right after the drift) and is slotted there automatically. A
+(keeps particles out of places, right after the drift) and is slotted there automatically;
+``FRAME`` runs it once a frame, after the substeps (triggers, splashes). A
 system that is an effect also says ``effect = "<name>"`` and has an
 ``attach(sim, **params)`` that puts its components on the body
 (``Simulation.add_effect(name, **params)``, a scene file's ``[effects.<name>]`` table).

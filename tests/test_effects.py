@@ -9,6 +9,7 @@ import systems.density
 import systems.viscosity_force
 from engine import Simulation, scenes
 from engine.scene_file import SceneError, built_in, load
+from systems.core.stages import FRAME
 from systems.registry import EFFECTS, REGISTRY
 
 
@@ -66,12 +67,23 @@ EFFECT_TABLES = {
     "gravity": dict(vector=[2.0, -9.81], turn=0.5),
     "obstacle": dict(shape="circle", centre=[0.5, 0.25], radius=0.15),
     "surface_tension": dict(sigma=5.0),
+    "impulse": dict(region={"lo": [0.0, 0.0], "hi": [0.3, 0.3]}, delta_v=[1.0, 0.0]),
+    "blast": dict(centre=[0.25, 0.25], radius=0.3, strength=2.0),
+    "trigger": dict(region={"lo": [0.0, 0.0], "hi": [0.5, 0.5]}, threshold=0.01),
+    "splash": dict(speed=0.5),
 }
 
 
+def toml_value(v):
+    """JSON's numbers, strings and arrays are TOML's; a dict is an inline table."""
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{k} = {toml_value(x)}" for k, x in v.items()) + "}"
+    return json.dumps(v)
+
+
 def toml_table(name, params):
-    """``params`` as an [effects.<name>] table (JSON's numbers, strings and arrays are TOML's)."""
-    return f"\n[effects.{name}]\n" + "".join(f"{k} = {json.dumps(v)}\n" for k, v in params.items())
+    """``params`` as an [effects.<name>] table."""
+    return f"\n[effects.{name}]\n" + "".join(f"{k} = {toml_value(v)}\n" for k, v in params.items())
 
 
 def test_every_effect_has_a_scene_file_table_here():
@@ -91,15 +103,22 @@ def test_every_effect_names_its_system_and_attaches_from_a_scene_file(tmp_path, 
     in_code = Simulation(dim=2, domain=(1.0, 1.0), spacing=0.05, solver="dfsph", viscosity=False)
     in_code.add_block((0.0, 0.0), (0.5, 0.5))
     in_code.add_effect(name, **params)
-    assert from_file.effects == in_code.effects == [name] and dry.effects == []
+    # a one-shot effect (a kick) acts once and is not kept in the list of what the body simulates
+    assert from_file.effects == in_code.effects == ([] if getattr(cls, "one_shot", False) else [name])
+    assert dry.effects == []
     for sim in (from_file, dry, in_code):
-        for _ in range(3):
-            sim.step(1 / 60)
+        sim.step(1 / 60)
     assert cls.name in from_file.timings and cls.name not in dry.timings
+    for sim in (from_file, dry, in_code):
+        for _ in range(2):
+            sim.step(1 / 60)
     assert from_file.count == in_code.count
     for state in ("positions", "velocities", "ids", "gravity"):
         assert np.array_equal(getattr(from_file, state), getattr(in_code, state)), state
-    assert not np.array_equal(from_file.positions, dry.positions)     # and it did something
+    if getattr(cls, "stage", None) == FRAME:              # it reads the water once a frame and changes nothing
+        assert np.array_equal(from_file.positions, dry.positions)
+    else:                               # it did something
+        assert not np.array_equal(from_file.positions, dry.positions)
 
 
 def test_the_emitter_delivers_its_rate_and_the_drain_removes_what_enters(tmp_path):
@@ -228,7 +247,7 @@ def test_obstacles_remove_the_fluid_they_cover_and_the_water_flows_around():
 
 
 def test_bad_obstacles_are_refused():
-    sim = Simulation(dim=2, domain=(1.0, 1.0), spacing=0.05)
+    sim = Simulation(dim=2, domain=(1.0, 1.0), spacing=0.05, solver="wcsph")
     for params, message in [(dict(shape="blob"), "shape"),
                             (dict(shape="circle", centre=(0.5, 0.5), radius=-1.0), "radius"),
                             (dict(shape="box", lo=(0.5, 0.5), hi=(0.4, 0.9)), "hi"),

@@ -129,6 +129,10 @@ class StepControl:
     # the fastest an effect puts particles in (an emitter's jet): counted in the CFL from the
     # start, so the substep in which a jet first appears is already short enough
     source_speed: float = 0.0
+    # the speed kicks queued for the next substep add (impulses, blasts): counted in that
+    # substep's CFL, reset once they are applied. Measured: a 20 m/s blast in a PBF pool
+    # reached 69 m/s within the frame when its substep was sized for the speeds before it
+    kick_speed: float = 0.0
     # explicit viscosity's stability limit 0.125 h² ρ0 / μ (inf without explicit viscosity)
     viscous_dt: float = float("inf")
     # speed the scene can reach without a solver's sound speed: √(2 g H) of a fall from the
@@ -260,3 +264,21 @@ class Stirrer:
     radius: float
     strength: float = 30.0
     mode: str = "push"
+
+
+# --- events ----------------------------------------------------------------------------------
+@dataclass(eq=False)
+class Outbox:
+    """Events queued during a frame, as ``(name, args)``, on an entity of its own in the body's
+    world; the first trigger or splash effect creates it, so a body without them has none.
+    ``engine.schedule.FluidProcessor`` empties it after the frame and dispatches each with
+    ``esper.dispatch_event(name, *args)`` in the world that called it (the game's)."""
+    events: list = field(default_factory=list)
+
+    def queue(self, name: str, *args):
+        self.events.append((name, args))
+
+    def take(self) -> list:
+        """The queued events, oldest first; the outbox is empty afterwards."""
+        events, self.events = self.events, []
+        return events

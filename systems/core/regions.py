@@ -69,12 +69,26 @@ Sphere = Ball      # the 3D name
 REGIONS = (Box, Ball)
 
 
+def as_region(name, value):
+    """``value`` as a Box or Ball: one already, or a mapping {lo, hi} or {centre, radius}
+    (a scene file's table)."""
+    if isinstance(value, REGIONS):
+        return value
+    if isinstance(value, dict):
+        if set(value) == {"lo", "hi"}:
+            return Box(value["lo"], value["hi"])
+        if set(value) == {"centre", "radius"}:
+            return Ball(value["centre"], value["radius"])
+        raise ValueError(f"{name} as a table needs the keys lo, hi (a box) or centre, radius "
+                         f"(a circle or sphere), got {sorted(value)}")
+    raise TypeError(f"{name} must be a Box, Circle or Sphere (systems.core.regions) or a "
+                    f"{{lo, hi}} / {{centre, radius}} mapping, got {type(value).__name__}")
+
+
 def region(name, value, dim):
-    """``value`` checked as a region for a ``dim``-D body: (kind, a, b) float64 arrays."""
-    if not isinstance(value, REGIONS):
-        raise TypeError(f"{name} must be a Box, Circle or Sphere (systems.core.regions), "
-                        f"got {type(value).__name__}")
-    return value.packed(dim)
+    """``value`` checked as a region for a ``dim``-D body (``as_region``): (kind, a, b)
+    float64 arrays."""
+    return as_region(name, value).packed(dim)
 
 
 @numba.njit(inline="always", cache=True)
