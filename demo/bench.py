@@ -11,6 +11,7 @@ Modes (one per run):
     python -m demo.bench --effects               # what each effect costs (demo/bench_effects.py)
     python -m demo.bench --drops [--rows 1,11]   # surface-tension drop periods vs Lamb's
                                                  # (demo/bench_drops.py)
+    python -m demo.bench --snapshot              # snapshot/restore/save/load costs
 
 Kernel compilation (or the numba cache load) happens in a warm-up run on a small scene first
 and is reported as ``compile_s``, excluded from every other figure.
@@ -63,6 +64,9 @@ def parse_args(argv=None):
     p.add_argument("--drops", action="store_true",
                    help="the surface-tension drop periods beside Lamb's, 2D and 3D "
                    "(demo/bench_drops.py)")
+    p.add_argument("--snapshot", action="store_true",
+                   help="what snapshot, restore, save and load cost at 20,000 and 100,000 "
+                   "particles (demo/bench_snapshot.py)")
     p.add_argument("--rows", default=None,
                    help="with --drops: the table's rows to run, by number, e.g. 1,4 or 1-3,11 "
                    "(default: all 13, 10-15 min on the 2-core machine unshared; 1-11 about 2 min;"
@@ -279,6 +283,12 @@ def main(argv=None):
             print(json.dumps(rows))
         else:
             print_table(rows, particles, args.frames)
+        return
+    if args.snapshot:
+        from demo.bench_snapshot import run as snapshot_costs
+        rows = snapshot_costs(out=None if args.json else _print_now)
+        if args.json:
+            print(json.dumps(rows))
         return
     if args.drops:
         from demo.bench_drops import drops_table, parse_rows
