@@ -3,6 +3,8 @@
     python -m demo --headless --scene dam_break --frames 120 --screenshot out.png
     python -m demo --headless --scene pool_at_rest --frames 240 --stir 0.5,0.5:2.5,0.5 --record frames/
     python -m demo --headless --scene dam_break --dim 3 --frames 60 --screenshot out.png
+    python -m demo --headless --frames 120 --stir 0.5,0.5:2.5,0.5 --record-inputs run.npz
+    python -m demo --headless --replay run.npz      # the same state, bit for bit
 """
 import argparse
 import os
@@ -29,6 +31,10 @@ def parse_args(argv=None):
     p.add_argument("--view", choices=("2d", "3d"), default=None,
                    help="how a 3D scene is drawn: 3d (the default, demo/render3d.py) or 2d "
                    "(the side view)")
+    p.add_argument("--record-inputs", default=None, metavar="FILE",
+                   help="save this scene's inputs (frames, stirring) to FILE.npz for --replay")
+    p.add_argument("--replay", default=None, metavar="FILE",
+                   help="play back a --record-inputs FILE instead of a scene")
     args = p.parse_args(argv)
     try:
         w, h = (int(v) for v in args.size.lower().split("x"))
@@ -52,6 +58,8 @@ def main(argv=None):
     os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
     from demo.app import DemoApp, Recorder, StirPath, demo_scene
     from demo.progress import Progress
+    from engine import SnapshotError
+    from engine.replay import state_digest
     from engine.scene_file import SceneError
     try:
         scene = demo_scene(args.scene, args.dim)
@@ -65,8 +73,8 @@ def main(argv=None):
         overrides["spacing"] = args.spacing
     try:
         app = DemoApp(scene, size=args.size, overrides=overrides, stir_path=stir,
-                      view=args.view)
-    except SceneError as error:
+                      view=args.view, record_inputs=args.record_inputs, replay=args.replay)
+    except (SceneError, SnapshotError, OSError) as error:
         sys.exit(f"python -m demo: {error}")
     if args.view == "3d" and app.sim.dim != 3:
         sys.exit(f"python -m demo: --view 3d needs a 3D scene; {args.scene!r} is 2D here "
@@ -79,7 +87,8 @@ def main(argv=None):
     if args.frames:
         ms = sorted(app.frame_ms)
         print(f"{frames} frames of {app.label} ({app.sim.count} particles): median "
-              f"{ms[len(ms) // 2]:.1f} ms per frame" + (f"; saved {args.screenshot}" if args.screenshot else ""))
+              f"{ms[len(ms) // 2]:.1f} ms per frame" + (f"; saved {args.screenshot}" if args.screenshot else "")
+              + (f"; state {state_digest(app.sim)}" if args.record_inputs or args.replay else ""))
 
 
 if __name__ == "__main__":

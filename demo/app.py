@@ -2,6 +2,7 @@
 
     python -m demo                         # a window on the default scene
     python -m demo --headless --scene dam_break --frames 120 --screenshot out.png
+    python -m demo --record-inputs run.npz      # play, quit; then: python -m demo --replay run.npz
 
 Controls: left-drag pushes the water along the drag, right-drag attracts it, the wheel changes
 the stirrer's radius; number keys switch scenes, Tab the same scene in the other dimension
@@ -15,7 +16,8 @@ import time
 import numpy as np
 import pygame
 
-from engine import scenes
+from engine import Simulation, scenes
+from engine.replay import InputLog, Player
 from systems.stir_sweep import StirPath  # noqa: F401  (the --stir path; demo.app.StirPath)
 
 from .render import HONEY, Camera, MetaballRenderer
@@ -27,14 +29,15 @@ WALLS = (92, 98, 112)
 HUD_HEIGHT = 44
 HUD_TEXT = (205, 212, 224)
 
-# (label, scene name, overrides): what the number keys load. Sized to play interactively on a
-# 2-core machine with WCSPH; override with --particles or --spacing.
+# (label, scene name, overrides): what the number keys load. Sized to play at 60 fps on a
+# 2-core machine; override with --particles or --spacing. The dam breaks use the game preset
+# with room for 8 substeps, so the surge (6–8 m/s) never runs in slow motion.
 DEMO_SCENES = [
-    ("dam break", "dam_break", dict(spacing=0.04, max_substeps=150)),
+    ("dam break", "dam_break", dict(spacing=0.04, preset="fast", max_substeps=8)),
     ("game pool (fast preset, a scripted stirrer)", "pool", dict(particles=4000)),
     ("honey and water: two materials in one body", "honey_water", {}),
-    ("3D dam break", "dam_break", dict(dim=3, spacing=0.08, tank_depth=0.32,
-                                       max_substeps=150)),
+    ("3D dam break", "dam_break", dict(dim=3, spacing=0.08, tank_depth=0.32, preset="fast",
+                                       max_substeps=8)),
     ("fountain: emitter into a drain", "fountain", {}),       # engine/scene_files/*.toml
     ("honey, 1e4 Pa·s (implicit viscosity)", "honey", {}),
     ("tilted tank (turning gravity)", "tilt", {}),
@@ -99,7 +102,11 @@ def demo_scene(name, dim=None):
 class DemoApp:
     """Owns the window, the simulation of the current scene, the renderer and the stirrer."""
 
-    def __init__(self, scene=0, size=(1280, 720), overrides=None, stir_path=None, view=None):
+    def __init__(self, scene=0, size=(1280, 720), overrides=None, stir_path=None, view=None,
+                 record_inputs=None, replay=None):
+        """``record_inputs``: a path the inputs of the first scene are saved to (engine/replay.py)
+        when the demo quits or leaves that scene; ``replay``: a path of such a recording, played
+        back instead of a scene (the mouse and the scene keys do nothing then)."""
         pygame.display.init()          # no mixer: the demo makes no sound
         pygame.font.init()
         pygame.display.set_caption("Flot — stir the water")
@@ -118,12 +125,24 @@ class DemoApp:
         self.stir_mode = None          # "push" | "attract" while a button is held
         self.stir_at = self.stir_last = None
         self.frame_ms = []
-        self.load(scene)
+        self.player = None
+        self.inputs_path, self.inputs = record_inputs, None
+        if replay is not None:
+            self.player = Player(InputLog.load(replay), Simulation)
+            self.sim, self.scene_index = self.player.sim, -1
+            self.label = f"replay of {replay}"
+            self.stir_radius = 6 * self.sim.h
+            self.set_view(self.view_choice)
+        else:
+            self.load(scene)
+            if record_inputs is not None:
+                self.inputs = self.sim.record_inputs()
 
     # --- scenes ------------------------------------------------------------------------------
     def load(self, index):
-        if not 0 <= index < len(DEMO_SCENES):
+        if not 0 <= index < len(DEMO_SCENES) or self.player is not None:
             return
+        self.finish_recording()
         self.scene_index = index
         label, name, options = DEMO_SCENES[index]
         options = dict(options, **self.overrides)
@@ -136,6 +155,13 @@ class DemoApp:
         self.stir_radius = 6 * self.sim.h
         self.stir_mode = None
         self.set_view(self.view_choice)
+
+    def finish_recording(self):
+        """Save the recording of the inputs, if one is running (once: it covers one scene)."""
+        if self.inputs is not None:
+            self.sim.stop_recording()
+            self.inputs.save(self.inputs_path)
+            self.inputs = None
 
     def set_view(self, choice):
         """The 3D view for a 3D scene unless ``choice`` is "2d"; a 2D scene has only the 2D."""
@@ -173,6 +199,8 @@ class DemoApp:
                 self.load(9)
         elif self.view3d is not None and self.view3d.handle(event):
             pass
+        elif self.player is not None:
+            pass                            # a replay takes no stirring
         elif event.type == pygame.MOUSEBUTTONDOWN and event.button in (1, 3):
             self.stir_mode = "push" if event.button == 1 else "attract"
             self.stir_at = self.stir_last = self.camera.to_world(*event.pos)
@@ -212,6 +240,9 @@ class DemoApp:
     # --- frame -------------------------------------------------------------------------------
     def update(self):
         if self.paused:
+            return
+        if self.player is not None:
+            self.running = self.player.frame() and self.running
             return
         self.apply_stir()
         self.sim.step(FRAME_DT)
@@ -297,6 +328,8 @@ class DemoApp:
         k = 0
         while self.running and (frames is None or k < frames):
             self.frame()
+            if not self.running:            # quit, or the replay is over: not a frame played
+                break
             k += 1
             if record is not None:
                 record.add(self.screen)
@@ -304,6 +337,7 @@ class DemoApp:
                 progress.update(k, f"{self.frame_ms[-1]:.0f} ms/frame")
             if frames is None:
                 clock.tick(60)
+        self.finish_recording()
         if screenshot:
             pygame.image.save(self.screen, screenshot)
         if record is not None:

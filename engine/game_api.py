@@ -7,17 +7,22 @@ the module that owns it, so this file stays a table of contents.
   queued and applied at the start of the next substep;
 * triggers — the ``trigger`` effect (systems/trigger.py): regions that dispatch esper events
   ``fluid_entered`` / ``fluid_left`` in the caller's world after the frame;
-* snapshots — ``engine.snapshot`` (in memory, and versioned ``.npz`` files).
+* snapshots — ``engine.snapshot`` (in memory, and versioned ``.npz`` files);
+* replay — ``engine.replay`` (the inputs of every frame, recorded and played back).
 """
 from systems.core.regions import Ball, Box
 from systems.registry import EFFECTS
 
 from . import queries
+from . import replay as replays
 from . import snapshot as snapshots
+from .replay import recorded
 
 
 class GameAPI:
     """Mixin of ``engine.simulation.Simulation``: see the module docstring."""
+
+    _recording: "replays.InputLog | None" = None
 
     # --- queries -------------------------------------------------------------------------
     def sample(self, points) -> queries.Sample:
@@ -38,11 +43,13 @@ class GameAPI:
         return queries.amount_in(self, region)
 
     # --- impulses ------------------------------------------------------------------------
+    @recorded
     def apply_impulse(self, region, delta_v):
         """Add ``delta_v`` (m/s) to the velocity of every particle in ``region`` at the start
         of the next substep. Several impulses in one frame all apply, in order."""
         return EFFECTS["impulse"].attach(self, region=region, delta_v=delta_v)
 
+    @recorded
     def blast(self, centre, radius: float, strength: float):
         """A radial kick at the start of the next substep: particles within ``radius`` m of
         ``centre`` gain ``strength`` (m/s) × (1 − r/radius) away from it."""
@@ -80,6 +87,20 @@ class GameAPI:
         """A Simulation continued from a file ``save`` wrote: bit for bit as the saved one
         would have continued. A file that is not one raises ``engine.SnapshotError``."""
         return snapshots.load(cls, path)
+
+
+    # --- replay --------------------------------------------------------------------------
+    def record_inputs(self) -> "replays.InputLog":
+        """Start recording: a snapshot of now, then every step, stirrer move, impulse, effect
+        and fluid added, in order (engine/replay.py). Returns the log, which grows until
+        ``stop_recording``; ``engine.replay.replay(log, Simulation)`` plays it back."""
+        self._recording = replays.InputLog(self.snapshot())
+        return self._recording
+
+    def stop_recording(self) -> "replays.InputLog | None":
+        """Stop recording; returns the log (None if none was running)."""
+        log, self._recording = self._recording, None
+        return log
 
 
 __all__ = ["GameAPI", "Box", "Ball"]

@@ -28,6 +28,7 @@ from .body import FluidBody
 from .effects import Effects
 from .game_api import GameAPI
 from .material_set import MaterialSet
+from .replay import recorded
 from .schedule import FluidProcessor, StepInfo
 from .settings import Settings, resolve
 from .signal_speed import SignalSpeed
@@ -41,10 +42,11 @@ class Simulation(GameAPI):
     dim : 2 or 3.
     domain : box size per axis (metres), from the origin. Axis 1 (y) is up.
     spacing : particle spacing of blocks (m). The kernel support h defaults to 2 × spacing.
-    solver : pressure solver, a key of ``engine.schedule.SOLVERS``: "wcsph" (default),
-        "dfsph" or "pbf".
+    solver : pressure solver, a key of ``engine.schedule.SOLVERS``: "wcsph", "dfsph" or
+        "pbf", with that solver's own defaults.
     preset : "fast", "balanced" or "accurate" (engine.presets): a solver with its settings;
-        any of solver, cfl, max_substeps, max_dt, solver_options given too overrides it.
+        any of cfl, max_substeps, max_dt, solver_options given too overrides it. With
+        neither solver nor preset: ``engine.presets.DEFAULT_PRESET`` ("fast", game water).
     material : the body's own fluid, a name of ``systems.core.materials.MATERIALS`` or a
         FluidMaterial: what blocks are made of unless ``add_block(material=...)`` names another
         (several materials share the body, its neighbour grid and its solver, and interact).
@@ -128,6 +130,7 @@ class Simulation(GameAPI):
             self._body.reserve(s.capacity)
 
     # --- building ------------------------------------------------------------------------
+    @recorded
     def add_block(self, lo, hi, material=None, velocity=None, hydrostatic: bool = False) -> int:
         """Fill the box [lo, hi] with a cell-centred lattice of particles; returns their count.
 
@@ -169,6 +172,7 @@ class Simulation(GameAPI):
             points[:, 1] = self._signal.hydrostatic_heights(points[:, 1], clipped_hi[1])
         return self._append(points, np.broadcast_to(vel, points.shape), self.add_material(fluid))
 
+    @recorded
     def add_particles(self, positions, velocities=None, material=None) -> int:
         """Add particles at given positions (N, dim), optional velocities; returns N.
         Every position must lie inside the domain; ``material`` as in ``add_block`` (none may
@@ -206,6 +210,7 @@ class Simulation(GameAPI):
         rest lattice's volume."""
         return self._materials.masses[checks.integer("index", index, minimum=0)]
 
+    @recorded
     def add_material(self, material) -> int:
         """The index of ``material`` (a name of systems.core.materials.MATERIALS or a FluidMaterial)
         in ``self.materials``, adding it to the body if it is new: the body then carries a
@@ -219,18 +224,21 @@ class Simulation(GameAPI):
                 self._effects.names.append("viscosity")
         return index
 
+    @recorded
     def set_gravity(self, vector):
         """Change the body's gravity (m/s²) in place."""
         self._body.gravity.vector[:] = checks.vector("gravity", vector, self.dim)
         self._signal.update()
 
+    @recorded
     def plan_height(self, height: float):
         """Tell the body that fluid will reach ``height`` m above the floor (an emitter):
         sound speed and time steps are set for it now."""
         self._signal.plan_height(checks.number("height", height, non_negative=True))
 
     # --- effects -------------------------------------------------------------------------
-    def add_effect(self, name: str, **params):
+    @recorded
+    def add_effect(self, name: str, /, **params):
         """Attach the effect ``name`` (a key of systems.EFFECTS: "viscosity", "emitter",
         "drain", "gravity", "stir", ...) with its parameters; returns what it attached. A
         body without an effect never runs its system."""
@@ -238,6 +246,7 @@ class Simulation(GameAPI):
 
     effects = property(lambda self: list(self._effects.names), doc="Names of the effects added.")
 
+    @recorded
     def stir(self, position, velocity=None, radius: float = 0.25, strength: float = 30.0,
              mode: str = "push") -> Stirrer:
         """Put a stirrer (the mouse's hand) in the water, or move the one there: ``push``
@@ -246,6 +255,7 @@ class Simulation(GameAPI):
         nothing."""
         return self._effects.stir(position, velocity, radius, strength, mode)
 
+    @recorded
     def stop_stirring(self):
         """Take the stirrer out of the water (its entity is deleted)."""
         self._effects.stop_stirring()
@@ -275,6 +285,7 @@ class Simulation(GameAPI):
         return self._body.all_components()
 
     # --- running -------------------------------------------------------------------------
+    @recorded
     def step(self, frame_dt: float = 1.0 / 60.0) -> StepInfo:
         """Advance one frame of ``frame_dt`` seconds in CFL-limited substeps (see
         engine.schedule); returns what was done. ``time`` grows by ``info.simulated``."""
