@@ -4,6 +4,7 @@ import os
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 
+import esper  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
@@ -22,6 +23,17 @@ def brute_force_pairs(a, b, h):
 def listed_pairs(nbrs, n):
     """{(i, j)} held by a NeighbourList for rows < n."""
     return {(i, int(j)) for i in range(n) for j in nbrs.index[i, :nbrs.count[i]]}
+
+
+@pytest.fixture
+def game_world(request):
+    """A fresh current esper world for the test (a game's own), deleted afterwards; its name."""
+    previous = esper.current_world
+    name = f"game-{request.node.name}"
+    esper.switch_world(name)
+    yield name
+    esper.switch_world(previous)
+    esper.delete_world(name)
 
 
 @pytest.fixture

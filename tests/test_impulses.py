@@ -249,14 +249,6 @@ def test_an_impulse_adds_its_momentum():
 
 
 # --- embedded --------------------------------------------------------------------------------
-@pytest.fixture
-def game_world():
-    previous = esper.current_world
-    esper.switch_world("impulse-game-world")
-    yield "impulse-game-world"
-    esper.switch_world(previous)
-    esper.delete_world("impulse-game-world")
-
 
 def test_an_embedded_simulation_applies_impulses_as_it_would_alone(game_world):
     alone, shared = dam(), dam()

@@ -238,14 +238,6 @@ def test_a_trigger_the_game_holds_is_restored_in_place():
     sim.remove_trigger(trigger)                           # it is still this simulation's own
 
 
-@pytest.fixture
-def game_world():
-    previous = esper.current_world
-    esper.switch_world("test-snapshot-game-world")
-    yield "test-snapshot-game-world"
-    esper.switch_world(previous)
-    esper.delete_world("test-snapshot-game-world")
-
 
 def test_an_embedded_simulation_restores_what_the_game_world_sees(game_world):
     sim = small_pbf()

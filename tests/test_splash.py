@@ -12,14 +12,6 @@ from systems.splash import EVENT, Splash, SplashEvent
 FRAME = 1 / 60
 
 
-@pytest.fixture
-def world():
-    previous = esper.current_world
-    esper.switch_world("test-splash")
-    yield "test-splash"
-    esper.switch_world(previous)
-    esper.delete_world("test-splash")
-
 
 class Log:
     def __init__(self):
@@ -55,7 +47,7 @@ def run(sim, log, frames, step=None):
         (step or sim.step)(FRAME)
 
 
-def test_still_water_makes_no_splash(world):
+def test_still_water_makes_no_splash(game_world):
     sim = scenes.pool_at_rest(width=0.8, depth=0.3, spacing=0.025, preset="fast")
     splash = sim.add_effect("splash", speed=0.5)
     log = Log()
@@ -64,7 +56,7 @@ def test_still_water_makes_no_splash(world):
     assert "splash" in sim.timings
 
 
-def test_water_thrown_up_splashes_in_the_game_world_with_positions_and_speeds(world):
+def test_water_thrown_up_splashes_in_the_game_world_with_positions_and_speeds(game_world):
     sim = scenes.pool_at_rest(width=1.0, depth=0.3, spacing=0.025, preset="fast")
     splash = sim.add_effect("splash", speed=1.5, cooldown=0.0, max_events=100)
     embed(sim)
@@ -77,7 +69,7 @@ def test_water_thrown_up_splashes_in_the_game_world_with_positions_and_speeds(wo
     run(sim, log, 30, step=esper.process)
     events = log.events
     assert len(events) >= 3 and splash.events == len(events)
-    assert log.worlds == {world}
+    assert log.worlds == {game_world}
     for source, event in (pair for frame in log.frames for pair in frame):
         assert source is splash and isinstance(event, SplashEvent)
         assert event.count == len(event.positions) == len(event.speeds) >= 1
@@ -92,7 +84,7 @@ def test_water_thrown_up_splashes_in_the_game_world_with_positions_and_speeds(wo
     assert all(abs(e.position[0] - 0.5) < 0.3 and e.velocity[1] > 1.0 for _, e in first)
 
 
-def test_a_drop_in_flight_splashes_once_when_it_leaves_not_every_frame(world):
+def test_a_drop_in_flight_splashes_once_when_it_leaves_not_every_frame(game_world):
     sim = Simulation(dim=2, domain=(2.0, 2.0), spacing=0.04, preset="fast")
     sim.add_particles([[0.2, 0.2]], velocities=[[3.0, 3.0]])
     splash = sim.add_effect("splash", speed=2.0, cooldown=0.0, max_events=100)
@@ -103,7 +95,7 @@ def test_a_drop_in_flight_splashes_once_when_it_leaves_not_every_frame(world):
     assert log.events[0].count == 1 and log.events[0].speeds[0] > 2.0
 
 
-def test_an_impact_is_throttled_to_max_events_a_frame_and_one_per_cell_per_cooldown(world):
+def test_an_impact_is_throttled_to_max_events_a_frame_and_one_per_cell_per_cooldown(game_world):
     free, _ = dam_break(speed=1.0, max_events=1000, cooldown=0.0)
     log_free = Log()
     run(free, log_free, 75)
@@ -122,7 +114,7 @@ def test_an_impact_is_throttled_to_max_events_a_frame_and_one_per_cell_per_coold
     assert free.positions.tobytes() == throttled.positions.tobytes()   # it only watches
 
 
-def test_splash_events_are_the_same_run_after_run(world):
+def test_splash_events_are_the_same_run_after_run(game_world):
     def events():
         sim, _ = dam_break(speed=1.5)
         log = Log()
@@ -146,7 +138,7 @@ def test_splash_events_are_the_same_run_after_run(world):
     (dict(neighbour_fraction=1.5), ValueError, "neighbour_fraction must be ≤ 1"),
     (dict(spead=2.0), TypeError, "spead"),
 ])
-def test_bad_splash_parameters_are_refused(world, params, error, match):
+def test_bad_splash_parameters_are_refused(game_world, params, error, match):
     sim = Simulation(dim=2, domain=(1.0, 1.0), spacing=0.05, preset="fast")
     with pytest.raises(error, match=match):
         sim.add_effect("splash", **params)
@@ -154,6 +146,6 @@ def test_bad_splash_parameters_are_refused(world, params, error, match):
 
 
 @pytest.mark.parametrize("dim, full", [(2, 13), (3, 33)])
-def test_the_bulk_count_is_the_rest_lattices(world, dim, full):
+def test_the_bulk_count_is_the_rest_lattices(game_world, dim, full):
     sim = Simulation(dim=dim, domain=(1.0,) * dim, spacing=0.05, preset="fast")
     assert sim.add_effect("splash").full == full

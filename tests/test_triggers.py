@@ -17,15 +17,6 @@ from systems.trigger import ENTERED, LEFT, Reading, Trigger, Triggers
 FRAME = 1 / 60
 
 
-@pytest.fixture
-def world():
-    """A fresh current world for the test's handlers, deleted afterwards."""
-    previous = esper.current_world
-    esper.switch_world("test-triggers")
-    yield "test-triggers"
-    esper.switch_world(previous)
-    esper.delete_world("test-triggers")
-
 
 class Log:
     """Handlers for both events that record what they receive, and where."""
@@ -86,7 +77,7 @@ def run(sim, log, frames):
         sim.step(FRAME)
 
 
-def test_the_dam_break_fills_the_far_trigger_once_and_drains_the_column_once(world):
+def test_the_dam_break_fills_the_far_trigger_once_and_drains_the_column_once(game_world):
     sim = small_dam_break(preset="fast")
     far = sim.add_trigger(Box((1.5, 0.0), (2.0, 0.3)), threshold=0.05, name="far")
     column = sim.add_trigger(Box((0.0, 0.0), (0.5, 1.0)), threshold=0.3, name="column")
@@ -101,7 +92,7 @@ def test_the_dam_break_fills_the_far_trigger_once_and_drains_the_column_once(wor
     assert [name for name, _ in log.of(column)] == [LEFT]
     assert far.inside and not column.inside and far.entered == 1 and column.left == 1
     for name, trigger, reading, _, where, brute in log.events:
-        assert where == world
+        assert where == game_world
         assert_reads(reading, brute)                         # the amounts of the crossing
         assert (reading.volume >= trigger.threshold) == (name == ENTERED)
     assert far.volume == pytest.approx(brute_force(sim, far.region)[1])
@@ -124,7 +115,7 @@ def test_hysteresis_fires_once_for_small_oscillations_about_the_threshold():
     assert drained[-4:] == [None, LEFT, None, ENTERED]         # left only below 1.0 − 0.1
 
 
-def test_a_sloshing_edge_does_not_flicker_with_hysteresis_and_does_without(world):
+def test_a_sloshing_edge_does_not_flicker_with_hysteresis_and_does_without(game_world):
     sim = scenes.pool_at_rest(width=0.8, depth=0.3, spacing=0.025, preset="fast")
     sim.component(Velocity).data[:sim.count, 0] = 0.3          # a slosh of ±15 particles
     volume = sim.spacing ** 2                                  # one particle's
@@ -147,7 +138,7 @@ def test_a_sloshing_edge_does_not_flicker_with_hysteresis_and_does_without(world
         assert all(a != b for a, b in zip(names, names[1:]))           # they alternate
 
 
-def test_a_trigger_takes_the_waters_state_when_attached(world):
+def test_a_trigger_takes_the_waters_state_when_attached(game_world):
     sim = scenes.pool_at_rest(width=0.8, depth=0.3, spacing=0.04, preset="fast")
     full = sim.add_trigger(Box((0.2, 0.0), (0.6, 0.2)), threshold=0.01)
     dry = sim.add_trigger(Box((0.6, 0.35), (0.8, 0.45)), threshold=0.001)
@@ -162,7 +153,7 @@ def test_a_trigger_takes_the_waters_state_when_attached(world):
     assert log.of(early) == [(ENTERED, 1)]                     # water that came after does
 
 
-def test_events_reach_the_world_that_called_step_and_no_other(world):
+def test_events_reach_the_world_that_called_step_and_no_other(game_world):
     sim = scenes.pool_at_rest(width=0.8, depth=0.3, spacing=0.04, preset="fast")
     trigger = sim.add_trigger(Box((0.2, 0.0), (0.6, 0.2)), threshold=100.0)
     elsewhere = []
@@ -175,14 +166,14 @@ def test_events_reach_the_world_that_called_step_and_no_other(world):
     log = Log()
     trigger.threshold = 0.01                         # the next frame crosses it
     run(sim, log, 2)
-    assert log.of(trigger) == [(ENTERED, 1)] and log.events[0][4] == world
+    assert log.of(trigger) == [(ENTERED, 1)] and log.events[0][4] == game_world
     assert elsewhere == []
-    assert esper.current_world == world
+    assert esper.current_world == game_world
     with sim._body.in_world():
         esper.remove_handler(ENTERED, stray)
 
 
-def test_embedded_simulations_dispatch_their_own_triggers_in_the_game_world(world):
+def test_embedded_simulations_dispatch_their_own_triggers_in_the_game_world(game_world):
     def basin():
         sim = scenes.pool_at_rest(width=0.8, depth=0.3, spacing=0.04, preset="fast")
         trigger = sim.add_trigger(Box((0.2, 0.0), (0.6, 0.2)), threshold=100.0)
@@ -197,12 +188,12 @@ def test_embedded_simulations_dispatch_their_own_triggers_in_the_game_world(worl
         log.frame += 1
         esper.process(FRAME)
     assert log.of(a) == [(ENTERED, 1)] and log.of(b) == [(ENTERED, 1)]
-    assert all(e[4] == world for e in log.events)
+    assert all(e[4] == game_world for e in log.events)
     assert a.count == brute_force(first, a.region)[0]
     assert b.count == brute_force(second, b.region)[0]
 
 
-def test_a_scene_without_triggers_pays_nothing_and_one_with_them_is_unchanged(world,
+def test_a_scene_without_triggers_pays_nothing_and_one_with_them_is_unchanged(game_world,
                                                                                  monkeypatch):
     plain, watched = small_dam_break(preset="fast"), small_dam_break(preset="fast")
     watched.add_trigger(Ball((1.0, 0.2), 0.3), threshold=0.01)
@@ -225,7 +216,7 @@ def test_a_scene_without_triggers_pays_nothing_and_one_with_them_is_unchanged(wo
     assert plain.velocities.tobytes() == watched.velocities.tobytes()
 
 
-def test_a_frame_that_simulates_nothing_records_nothing(world):
+def test_a_frame_that_simulates_nothing_records_nothing(game_world):
     sim = Simulation(dim=2, domain=(0.8, 0.6), spacing=0.04, preset="balanced")
     sim.add_block((0.0, 0.0), (0.8, 0.2))
     trigger = sim.add_trigger(Box((0.0, 0.0), (0.8, 0.6)), threshold=100.0)
@@ -238,7 +229,7 @@ def test_a_frame_that_simulates_nothing_records_nothing(world):
     assert len(log.events) == 1 and "trigger" in sim.timings
 
 
-def test_removing_a_trigger_stops_its_events(world):
+def test_removing_a_trigger_stops_its_events(game_world):
     sim = scenes.pool_at_rest(width=0.8, depth=0.3, spacing=0.04, preset="fast")
     kept = sim.add_trigger(Box((0.2, 0.0), (0.6, 0.2)), threshold=100.0)
     gone = sim.add_trigger(Box((0.2, 0.0), (0.6, 0.2)), threshold=100.0)
@@ -259,7 +250,7 @@ def test_removing_a_trigger_stops_its_events(world):
         sim.remove_trigger("kept")
 
 
-def test_moving_a_trigger_moves_what_it_reads(world):
+def test_moving_a_trigger_moves_what_it_reads(game_world):
     sim = scenes.pool_at_rest(width=0.8, depth=0.3, spacing=0.04, preset="fast")
     trigger = sim.add_trigger(Box((0.0, 0.5), (0.8, 0.6)), threshold=0.01)
     sim.step(FRAME)
@@ -274,7 +265,7 @@ def test_moving_a_trigger_moves_what_it_reads(world):
 
 
 @pytest.mark.parametrize("dim", [2, 3])
-def test_float32_and_several_materials_read_each_particles_own_rest_density(world, dim):
+def test_float32_and_several_materials_read_each_particles_own_rest_density(game_world, dim):
     oil = FluidMaterial("oil", rest_density=800.0, viscosity=0.0)
     size = (0.6, 0.5, 0.3)[:dim]
     sim = Simulation(dim=dim, domain=size, spacing=0.05, preset="fast", dtype="float32")
@@ -305,7 +296,7 @@ def test_float32_and_several_materials_read_each_particles_own_rest_density(worl
     (dict(region=Circle((0, 0), 0.0), threshold=1.0), ValueError, "radius must be > 0"),
     (dict(region=Box((0, 0), (1, 1)), threshold=1.0, name=3), TypeError, "name"),
 ])
-def test_bad_triggers_are_refused_and_add_nothing(world, params, error, match):
+def test_bad_triggers_are_refused_and_add_nothing(game_world, params, error, match):
     sim = Simulation(dim=2, domain=(1.0, 1.0), spacing=0.05, preset="fast")
     with pytest.raises(error, match=match):
         sim.add_trigger(**params)
@@ -313,7 +304,7 @@ def test_bad_triggers_are_refused_and_add_nothing(world, params, error, match):
         assert esper.get_component(Trigger) == []
 
 
-def test_the_trigger_is_an_effect_too(world):
+def test_the_trigger_is_an_effect_too(game_world):
     sim = Simulation(dim=2, domain=(1.0, 1.0), spacing=0.05, preset="fast")
     sim.add_block((0.0, 0.0), (1.0, 0.3))
     trigger = sim.add_effect("trigger", region=Box((0, 0), (1, 0.5)), threshold=0.1)

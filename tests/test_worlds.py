@@ -22,14 +22,6 @@ MAKERS = {
 }
 
 
-@pytest.fixture
-def game_world():
-    previous = esper.current_world
-    esper.switch_world("test-game-world")
-    yield "test-game-world"
-    esper.switch_world(previous)
-    esper.delete_world("test-game-world")
-
 
 @pytest.mark.parametrize("solvers", [("pbf", "pbf"), ("pbf", "dfsph"), ("pbf", "dfsph", "wcsph")])
 def test_several_simulations_in_one_world_each_run_as_they_would_alone(game_world, solvers):
