@@ -8,11 +8,13 @@ the module that owns it, so this file stays a table of contents.
 * triggers — the ``trigger`` effect (systems/trigger.py): regions that dispatch esper events
   ``fluid_entered`` / ``fluid_left`` in the caller's world after the frame;
 * snapshots — ``engine.snapshot`` (in memory, and versioned ``.npz`` files);
-* replay — ``engine.replay`` (the inputs of every frame, recorded and played back).
+* replay — ``engine.replay`` (the inputs of every frame, recorded and played back);
+* floating bodies — ``engine.bodies`` (systems/rigid_body.py, systems/body_coupling.py).
 """
 from systems.core.regions import Ball, Box
 from systems.registry import EFFECTS
 
+from . import bodies as rigid
 from . import queries
 from . import replay as replays
 from . import snapshot as snapshots
@@ -66,6 +68,45 @@ class GameAPI:
     def remove_trigger(self, trigger):
         """Delete ``trigger`` (as returned by ``add_trigger``)."""
         EFFECTS["trigger"].remove(self, trigger)
+
+    # --- floating bodies -----------------------------------------------------------------
+    @recorded
+    def add_body(self, shape: str, size=None, radius=None, points=None, density=None,
+                 mass=None, position=None, angle: float = 0.0, velocity=None,
+                 angular_velocity: float = 0.0, restitution: float = 0.2, friction: float = 0.5,
+                 drag=None) -> "rigid.Body":
+        """A rigid body (2D) the water pushes and that pushes the water (docs/bodies.md):
+        ``shape`` "box" (``size`` (w, h)), "circle" (``radius``) or "polygon" (``points``, a
+        convex outline in the body frame about ``position``), with ``density`` (kg/m³) or
+        ``mass``, at ``position`` (its centre of mass; a polygon's is its centroid) and
+        ``angle`` (rad). ``restitution`` and ``friction`` are its contacts with the walls;
+        ``drag`` the viscosity (Pa·s) between it and the water (default the water's). The
+        fluid inside it is removed. Returns its handle; bad input raises, naming the argument,
+        and changes nothing."""
+        return rigid.add_body(self, shape, size, radius, points, density, mass, position, angle,
+                              velocity, angular_velocity, restitution, friction, drag)
+
+    @recorded
+    def remove_body(self, body: "rigid.Body"):
+        """Take ``body`` (from ``add_body``) out of the simulation."""
+        rigid.remove_body(self, body)
+
+    @recorded
+    def drive_body(self, body: "rigid.Body", action: str, value, point=None):
+        """What a body's handle does when the game pushes it (``action``: "velocity",
+        "angular_velocity", "apply_force" or "apply_impulse" with its ``value`` and world
+        ``point``): one method, so that a recording holds every push."""
+        body._drive(action, value, point)
+
+    @property
+    def bodies(self) -> "list[rigid.Body]":
+        """Handles of the floating bodies, in the order they were added."""
+        return rigid.bodies(self)
+
+    def submerged_fraction(self, body: "rigid.Body") -> float:
+        """Share (0–1) of ``body``'s area below the local water surface: ``surface_height``
+        just beyond each side of the body, joined by a straight line across it."""
+        return rigid.submerged_fraction(self, body)
 
     # --- snapshots -----------------------------------------------------------------------
     def snapshot(self) -> snapshots.Snapshot:

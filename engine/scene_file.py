@@ -24,6 +24,15 @@
     hi = [3.0, 0.5]
 
 An effect used more than once (obstacles) is an array of tables, ``[[effects.obstacle]]``.
+Floating bodies (docs/bodies.md) are ``[[body]]`` tables, the keyword arguments of
+``Simulation.add_body``, added after the blocks (so the water inside them is removed)::
+
+    [[body]]
+    shape = "box"
+    size = [0.5, 0.25]
+    density = 500.0
+    position = [1.5, 0.3]
+
 Only the effects listed run: a scene without ``[effects.viscosity]`` simulates no viscosity,
 whatever its material. Every unknown table or key and every bad value raises a ``SceneError``
 naming the file, the table and the key. The built-in scenes are such files in
@@ -41,7 +50,7 @@ from systems.registry import EFFECTS
 from .simulation import Simulation
 
 BUILT_IN = pathlib.Path(__file__).with_name("scene_files")
-TABLES = ("simulation", "block", "effects", "scene")
+TABLES = ("simulation", "block", "body", "effects", "scene")
 
 
 class SceneError(ValueError):
@@ -102,6 +111,16 @@ def read(path):
             if not (isinstance(corner, list) and corner
                     and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in corner)):
                 raise SceneError(f"{path}: [[block]] #{k + 1} {key} must be a list of numbers, got {corner!r}")
+    bodies = data.get("body", [])
+    if not isinstance(bodies, list) or not all(isinstance(b, dict) for b in bodies):
+        raise SceneError(f"{path}: [[body]] must be tables")
+    body_keys = _parameters(Simulation.add_body)
+    for k, body in enumerate(bodies):
+        for key in body:
+            if key not in body_keys:
+                raise SceneError(f"{path}: [[body]] #{k + 1} unknown key {key!r}; known: {body_keys}")
+        if "shape" not in body:
+            raise SceneError(f"{path}: [[body]] #{k + 1} needs 'shape'")
     effects = data.get("effects", {})
     if not isinstance(effects, dict):
         raise SceneError(f"{path}: [effects] must be a table of [effects.<name>] tables")
@@ -139,6 +158,8 @@ def load(path: str | pathlib.Path, **overrides) -> Simulation:
     sim = _build(path, "[simulation]", lambda: Simulation(**options))
     for k, block in enumerate(data["block"]):
         _build(path, f"[[block]] #{k + 1}", lambda block=block: sim.add_block(**block))
+    for k, body in enumerate(data.get("body", [])):
+        _build(path, f"[[body]] #{k + 1}", lambda body=body: sim.add_body(**body))
     for name, tables in effects.items():
         if name == "viscosity":
             continue

@@ -35,10 +35,11 @@ from typing import NamedTuple
 import esper
 import numpy as np
 
-from systems.core.components import (WCSPH, Fluid, Gravity, Kernel, Outbox, StepControl, Stirrer,
-                                     Velocity)
+from systems.core.components import (WCSPH, Fluid, Gravity, Kernel, Material, Outbox, StepControl,
+                                     Stirrer, Velocity)
 from systems.core.stages import CONSTRAINTS, DIVERGENCE, FORCES, FRAME, PRESSURE, SLOTS, SOURCES
 from systems.integrate import max_speed
+from systems.rigid_body import RigidBodies
 from systems.registry import REGISTRY
 
 from .world import WorldSwitch
@@ -203,6 +204,15 @@ def solver_settings_class(solver: str):
     return None
 
 
+def rigid_limit(rigid, kernel, ent) -> float:
+    """The bodies' boundary friction's explicit limit 0.125 h² ρ0 / μ (inf without friction)."""
+    mu = float(np.max(rigid.drag))
+    material = esper.try_component(ent, Material)
+    if mu <= 0.0 or material is None:
+        return float("inf")
+    return 0.125 * kernel.h ** 2 * material.rest_density / mu
+
+
 def substep_limit(bodies) -> float:
     """Largest stable dt over all fluid bodies, the smallest of:
 
@@ -211,15 +221,23 @@ def substep_limit(bodies) -> float:
       1992): a particle must not be accelerated across a fraction of h in one step;
     * 0.125 h² ρ0 / μ when viscosity is explicit (``StepControl.viscous_dt``; implicit
       viscosity has no such limit, see systems/viscosity_implicit.py);
-    * ``max_dt``; and dt ≤ 0.5 / s for a stirrer relaxing velocities at rate s."""
+    * ``max_dt``; and dt ≤ 0.5 / s for a stirrer relaxing velocities at rate s.
+
+    A fluid with floating bodies (systems/rigid_body.py) counts their fastest surface speed
+    |v| + |ω| R in |v|max, and their boundary friction's 0.125 h² ρ0 / μ_drag."""
     limit = float("inf")
     for _, stirrer in esper.get_component(Stirrer):
         limit = min(limit, 0.5 / stirrer.strength)
     for ent, (_, kernel, control, _) in bodies:
         limit = min(limit, control.max_dt, control.viscous_dt)
         eos = esper.try_component(ent, WCSPH)
+        flow = control.max_speed
+        rigid = esper.try_component(ent, RigidBodies)
+        if rigid is not None and rigid.count:
+            flow = max(flow, rigid.max_speed)
+            limit = min(limit, rigid_limit(rigid, kernel, ent))
         signal = ((eos.sound_speed if eos is not None else control.signal_speed)
-                  + max(control.max_speed + control.kick_speed, control.source_speed))
+                  + max(flow + control.kick_speed, control.source_speed))
         if signal > 0.0:
             limit = min(limit, control.cfl * kernel.h / signal)
         gravity = esper.try_component(ent, Gravity)

@@ -132,6 +132,9 @@ class _Check:
         obstacles = fluid.get(classes()["systems.obstacle:Obstacles"])
         self.obstacles = (0 if obstacles is None else
                           self.array(obstacles, "kinds", "Obstacles", ("int64",), (None,)).shape[0])
+        bodies = fluid.get(classes()["systems.rigid_body:RigidBodies"])
+        self.bodies = (0 if bodies is None else
+                       self.array(bodies, "ids", "RigidBodies", ("int64",), (None,)).shape[0])
 
     def field(self, node, name, path):
         fields = node.get("f")
@@ -277,7 +280,9 @@ def _walls(c, cls, node, path):
     c.within(start, f"{path}.start", 0, m)
     if np.any(np.diff(start) < 0):
         raise SnapshotError(f"{path}.start: decreases")
-    c.within(c.array(node, "owner", path, ("int64",), (m,)), f"{path}.owner", -1, c.obstacles - 1)
+    # −1 the walls, k obstacle k, −2 − k floating body k (systems/rigid_body.py)
+    c.within(c.array(node, "owner", path, ("int64",), (m,)), f"{path}.owner", -1 - c.bodies,
+             c.obstacles - 1)
 
 
 def _fixed(c, cls, node, path):

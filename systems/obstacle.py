@@ -120,10 +120,7 @@ class ObstacleCollision(esper.Processor):
         one = Obstacles()
         one.add(kind, params, verts)
         s, h = sim.spacing, sim.h
-        axes = [d_lo[d] + (np.arange(int((d_hi[d] - d_lo[d]) / s + 1e-9)) + 0.5) * s for d in range(dim)]
-        sites = np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")], axis=1)
-        depth = np.empty(len(sites))
-        signed_distances(sites, len(sites), one.kinds, one.params, one.first, one.last, one.vertices, depth)
+        sites, depth = rest_sites(sim, one)
         if not depth.min() <= -0.5 * h + 0.5 * s:
             # thinner than the kernel radius h: the solvers would hardly feel it and a particle
             # could cross it within one substep (measured: a 0.06 m wall let a jet through)
@@ -171,6 +168,26 @@ class ObstacleMotion(esper.Processor):
                     obs.vertices[obs.first[k]:obs.last[k]] += shift[:2]
                 boundary.position[boundary.owner == k] += shift[:dim]
             resort_boundary(boundary, grid)
+
+
+def rest_sites(sim, shapes):
+    """(sites, signed depth): the fluid's rest-lattice sites over the domain and each one's
+    signed distance to ``shapes`` (an Obstacles): boundary particles are the sites with
+    −h ≤ depth ≤ 0 (obstacles here, floating bodies in engine/bodies.py)."""
+    d_lo, d_hi = sim.domain
+    s = sim.spacing
+    axes = [d_lo[d] + (np.arange(int((d_hi[d] - d_lo[d]) / s + 1e-9)) + 0.5) * s
+            for d in range(sim.dim)]
+    sites = np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")], axis=1)
+    depth = np.empty(len(sites))
+    signed_distances(sites, len(sites), shapes.kinds, shapes.params, shapes.first, shapes.last,
+                     shapes.vertices, depth)
+    return sites, depth
+
+
+def inside(x, obstacles):
+    """Which rows of the points ``x`` lie inside one of ``obstacles`` (signed distance < 0)."""
+    return _inside(x, obstacles)
 
 
 def _inside(x, obstacles):

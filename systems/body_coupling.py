@@ -1,0 +1,228 @@
+"""Two-way coupling of floating bodies (systems/rigid_body.py) and the water.
+
+Everything the water feels from a body's boundary particles is given back to the body, equal
+and opposite. Each fluid particle i adds its share into a per-particle, per-body row
+(``out[i, k] = (fx, fy, τ)``) in a parallel gather; a serial fixed-order sum over i then gives
+one force and one torque (about the centre of mass, from r = x_b − X_k) per body, so the result
+does not depend on the thread count.
+
+* ``BodyDrag`` (FORCES): the boundary's viscous friction, aᵢ += (μ_k/ρᵢ) Σ_b V_b (v_b − vᵢ)
+  ∇²W(rᵢ_b) with v_b = V_k + ω_k × r_b the body's own velocity there and μ_k the body's
+  ``drag`` (default: the fluid's viscosity), the body getting −mᵢ aᵢ. For DFSPH it also gives
+  the body the reaction to its divergence solve's wall term (κ summed over that solve).
+* ``BodyReaction`` (systems/body_reaction.py): the pressure's reaction.
+  WCSPH and DFSPH push a fluid particle off a boundary particle with
+  −ρ0 V_b (pᵢ/ρᵢ²) ∇W(xᵢ − x_b) (Akinci et al. 2012; DFSPH's pᵢ = κᵢ ρᵢ summed over its
+  iterations, the warm start included), so the body feels +mᵢ ρ0 V_b (pᵢ/ρᵢ²) ∇W. PBF moves
+  particles instead: the body's force is the momentum its boundary corrections give the fluid,
+  −Σᵢ mᵢ Δxᵢ⁽ᵇ⁾/dt² with Δxᵢ⁽ᵇ⁾ = λᵢ Σ_b V_b ∇W (λ summed over the iterations, the gradient
+  taken at the corrected x*).
+* ``BodyPushOut`` (CONSTRAINTS, after the body moved): the obstacles' push-out, in the body's
+  frame and relative to its surface velocity — a particle found inside is put back on the
+  segment it entered by (bisection), and loses its inward velocity relative to the body; the
+  momentum it loses goes to the body as an impulse.
+"""
+import math
+
+import esper
+import numba
+import numpy as np
+
+from systems.core.components import (Acceleration, BoundaryNeighbours, BoundaryParticles, Density,
+                                     Fluid, Kernel, Mass, Material, Position, Velocity)
+from systems.core.kernels import COINCIDENT, FASTMATH, separation, spiky_grad_factor, viscosity_laplacian
+from systems.core.stages import CONSTRAINTS, FORCES
+from systems.dfsph import DFSPH
+from systems.obstacle import shape_distance
+from systems.rigid_body import BODY_OWNER, RigidBodies
+
+COUPLED = (Fluid, RigidBodies, Position, Velocity, Mass, Density, Kernel, Material,
+            BoundaryParticles, BoundaryNeighbours)
+
+
+def per_body(n, bodies):
+    return np.zeros((n, bodies.count, 3))
+
+
+def give(bodies, out, n, scale=1.0):
+    """Add the per-particle rows ``out`` (n, bodies, 3), summed in a fixed order, times
+    ``scale``, to each body's force and torque."""
+    total = np.zeros((bodies.count, 3))
+    reduce_rows(out, n, total)
+    bodies.force += scale * total[:, :2]
+    bodies.torque += scale * total[:, 2]
+
+
+@numba.njit(cache=True)
+def reduce_rows(out, n, total):
+    for i in range(n):
+        for k in range(out.shape[1]):
+            for c in range(3):
+                total[k, c] += out[i, k, c]
+
+
+class BodyDrag(esper.Processor):
+    name = "body_drag"
+    stage = FORCES
+    requires = COUPLED + (Acceleration,)
+
+    def process(self, dt):
+        for ent, (fluid, bodies, pos, vel, mass, rho, kernel, material, boundary, bnbrs,
+                  acc) in esper.get_components(*self.requires):
+            n = fluid.count
+            if bodies.count == 0 or n == 0:
+                continue
+            out = per_body(n, bodies)
+            if np.any(bodies.drag > 0.0):
+                drag(pos.data, vel.data, mass.data, rho.data, n, bnbrs.index, bnbrs.count,
+                     boundary.position, boundary.volume, boundary.owner, bodies.position,
+                     bodies.velocity, bodies.omega, bodies.drag, kernel.h,
+                     kernel.viscosity_laplacian, acc.data, out)
+            dfsph = esper.try_component(ent, DFSPH)
+            if dfsph is not None and dt > 0.0:     # the divergence solve just ran: its κ sum
+                coef = (mass.data[:n] * material.rest_density * dfsph.kappa_sum[:n]
+                        / rho.data[:n]).astype(np.float64)
+                reaction(pos.data, n, coef, bnbrs.index, bnbrs.count, boundary.position,
+                         boundary.volume, boundary.owner, bodies.position, kernel.h,
+                         kernel.spiky_grad, out)
+            give(bodies, out, n)
+
+
+class BodyPushOut(esper.Processor):
+    name = "body_push_out"
+    stage = CONSTRAINTS
+    requires = (Fluid, RigidBodies, Position, Velocity, Mass)
+
+    def process(self, dt):
+        for _, (fluid, bodies, pos, vel, mass) in esper.get_components(*self.requires):
+            n = fluid.count
+            if bodies.count == 0 or n == 0 or dt <= 0.0:
+                continue
+            out = per_body(n, bodies)
+            push_out(pos.data, vel.data, mass.data, n, dt, bodies.position, bodies.angle,
+                     bodies.velocity, bodies.omega, bodies.radius, bodies.kind, bodies.params,
+                     bodies.first, bodies.last, bodies.vertices, out)
+            total = np.zeros((bodies.count, 3))
+            reduce_rows(out, n, total)
+            # the momentum the particles lost goes to the body at once (it has moved already)
+            bodies.velocity += total[:, :2] / bodies.mass[:, None]
+            bodies.omega += total[:, 2] / bodies.inertia
+
+
+@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+def reaction(x, n, coef, b_index, b_count, b_pos, b_volume, b_owner, body_x, h, c_grad, out):
+    """out[i, k] += coefᵢ Σ_{b of body k} V_b ∇W(xᵢ − x_b) and its torque about body k's
+    centre (the gradient of the WCSPH wall term: r clamped at COINCIDENT·h)."""
+    r_min = COINCIDENT * h
+    for i in numba.prange(n):
+        ci = coef[i]
+        if ci == 0.0:
+            continue
+        for m in range(b_count[i]):
+            b = b_index[i, m]
+            k = BODY_OWNER - b_owner[b]
+            if k < 0:
+                continue
+            dx, dy, _, r2 = separation(x, i, b_pos, b)
+            g = ci * b_volume[b] * spiky_grad_factor(max(math.sqrt(r2), r_min), h, c_grad)
+            fx = g * dx
+            fy = g * dy
+            out[i, k, 0] += fx
+            out[i, k, 1] += fy
+            out[i, k, 2] += (b_pos[b, 0] - body_x[k, 0]) * fy - (b_pos[b, 1] - body_x[k, 1]) * fx
+
+
+@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+def drag(pos, vel, mass, rho, n, b_index, b_count, b_pos, b_volume, b_owner, body_x, body_v,
+         body_w, mu, h, c_lap, acc, out):
+    """Viscous friction between each fluid particle and the bodies' boundary particles (module
+    docstring): into aᵢ, and −mᵢ aᵢ into out[i, k]."""
+    for i in numba.prange(n):
+        for m in range(b_count[i]):
+            b = b_index[i, m]
+            k = BODY_OWNER - b_owner[b]
+            if k < 0 or mu[k] <= 0.0:
+                continue
+            _, _, _, r2 = separation(pos, i, b_pos, b)
+            rx = b_pos[b, 0] - body_x[k, 0]
+            ry = b_pos[b, 1] - body_x[k, 1]
+            w = mu[k] / rho[i] * b_volume[b] * viscosity_laplacian(math.sqrt(r2), h, c_lap)
+            ax = w * (body_v[k, 0] - body_w[k] * ry - vel[i, 0])
+            ay = w * (body_v[k, 1] + body_w[k] * rx - vel[i, 1])
+            acc[i, 0] += ax
+            acc[i, 1] += ay
+            fx = -mass[i] * ax
+            fy = -mass[i] * ay
+            out[i, k, 0] += fx
+            out[i, k, 1] += fy
+            out[i, k, 2] += rx * fy - ry * fx
+
+
+@numba.njit(inline="always", cache=True)
+def _local_distance(x, y, k, body_x, c, s, kind, params, first, last, vertices):
+    """Signed distance and world normal of (x, y) to body k (rotation cos c, sin s)."""
+    dx = x - body_x[k, 0]
+    dy = y - body_x[k, 1]
+    lx = c * dx + s * dy
+    ly = -s * dx + c * dy
+    d, nx, ny, _ = shape_distance(lx, ly, 0.0, 2, kind[k], params[k], first[k], last[k], vertices)
+    return d, c * nx - s * ny, s * nx + c * ny
+
+
+@numba.njit(parallel=True, cache=True)
+def push_out(pos, vel, mass, n, dt, body_x, angle, body_v, body_w, radius, kind, params, first,
+             last, vertices, out):
+    """Each particle inside a body goes back where it entered, found by bisection on the
+    segment from where it was relative to the body (x − dt (v − v_surface)) to where it is, or
+    to the nearest face if it was inside already; its inward velocity relative to the surface
+    is removed and −mᵢ Δvᵢ recorded for the body in out[i, k]."""
+    for i in numba.prange(n):
+        for k in range(len(body_x)):
+            x = pos[i, 0]
+            y = pos[i, 1]
+            ex = x - body_x[k, 0]
+            ey = y - body_x[k, 1]
+            if ex * ex + ey * ey >= radius[k] * radius[k]:
+                continue
+            c, s = np.cos(angle[k]), np.sin(angle[k])
+            d, nx, ny = _local_distance(x, y, k, body_x, c, s, kind, params, first, last, vertices)
+            if d >= 0.0:
+                continue
+            ux = body_v[k, 0] - body_w[k] * ey
+            uy = body_v[k, 1] + body_w[k] * ex
+            ox = x - dt * (vel[i, 0] - ux)
+            oy = y - dt * (vel[i, 1] - uy)
+            d0, mx, my = _local_distance(ox, oy, k, body_x, c, s, kind, params, first, last, vertices)
+            if d0 >= 0.0:
+                outside, inside = 0.0, 1.0
+                for _ in range(30):
+                    t = 0.5 * (outside + inside)
+                    dt_, mx, my = _local_distance(ox + t * (x - ox), oy + t * (y - oy), k, body_x,
+                                                  c, s, kind, params, first, last, vertices)
+                    if dt_ >= 0.0:
+                        outside = t
+                    else:
+                        inside = t
+                nx, ny = mx, my
+                x = ox + outside * (x - ox)
+                y = oy + outside * (y - oy)
+            else:
+                x = x - d * nx
+                y = y - d * ny
+            pos[i, 0] = x
+            pos[i, 1] = y
+            ex = x - body_x[k, 0]
+            ey = y - body_x[k, 1]
+            ux = body_v[k, 0] - body_w[k] * ey
+            uy = body_v[k, 1] + body_w[k] * ex
+            vn = (vel[i, 0] - ux) * nx + (vel[i, 1] - uy) * ny
+            if vn < 0.0:
+                dvx = -vn * nx
+                dvy = -vn * ny
+                vel[i, 0] += dvx
+                vel[i, 1] += dvy
+                fx = -mass[i] * dvx
+                fy = -mass[i] * dvy
+                out[i, k, 0] += fx
+                out[i, k, 1] += fy
+                out[i, k, 2] += ex * fy - ey * fx
