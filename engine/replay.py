@@ -2,7 +2,8 @@
 
 ``log = sim.record_inputs()`` starts a recording: the log takes a snapshot of the state now and
 then appends every call of a recorded method (``RECORDED``: each frame's ``step(frame_dt)``,
-stirrer moves, impulses and blasts, effects added, gravity changed, fluid added) with its
+stirrer moves, impulses and blasts, effects added, gravity changed, fluid added, bodies
+added, removed and pushed) with its
 arguments, after the call succeeded. ``replay(log)`` builds a Simulation from the snapshot and
 makes the same calls in the same order; since a step is a pure function of the state and its
 inputs (the same bits whatever the thread count: docs/physics.md, determinism), the replayed
@@ -30,6 +31,7 @@ from systems.core.materials import FluidMaterial
 from systems.core.regions import Ball, Box
 
 from . import snapshot as snapshots
+from .bodies import Body
 
 VERSION = 1
 F = TypeVar("F", bound=Callable[..., Any])
@@ -90,6 +92,8 @@ def encode(name, value):
         return {"__box__": [encode(name, value.lo), encode(name, value.hi)]}
     if isinstance(value, Ball):
         return {"__ball__": [encode(name, value.centre), encode(name, value.radius)]}
+    if isinstance(value, Body):
+        return {"__body__": value.id}
     if isinstance(value, FluidMaterial):
         return {"__material__": dataclasses.asdict(value)}
     if isinstance(value, dict):
@@ -102,12 +106,16 @@ def encode(name, value):
                     "(only numbers, strings, sequences, regions and materials can)")
 
 
-def decode(value):
-    """The argument ``encode`` stored."""
+def decode(value, sim=None):
+    """The argument ``encode`` stored (a body's handle is ``sim``'s)."""
     if isinstance(value, list):
-        return [decode(v) for v in value]
+        return [decode(v, sim) for v in value]
     if isinstance(value, dict):
+        if len(value) != 1:
+            raise snapshots.SnapshotError(f"inputs: an encoded argument has one key, got {sorted(value)}")
         (key, inner), = value.items()
+        if key == "__body__" and isinstance(inner, int):
+            return Body(sim, inner)
         if key == "__box__":
             return Box(*inner)
         if key == "__ball__":
@@ -115,7 +123,7 @@ def decode(value):
         if key == "__material__":
             return FluidMaterial(**inner)
         if key == "__dict__":
-            return {k: decode(v) for k, v in inner.items()}
+            return {k: decode(v, sim) for k, v in inner.items()}
         raise snapshots.SnapshotError(f"inputs: unknown encoded argument {key!r}")
     return value
 
@@ -159,7 +167,8 @@ class InputLog:
 
 # the Simulation methods a recording holds (each is decorated with @recorded)
 RECORDED = ("step", "stir", "stop_stirring", "apply_impulse", "blast", "add_effect",
-            "set_gravity", "plan_height", "add_block", "add_particles", "add_material")
+            "set_gravity", "plan_height", "add_block", "add_particles", "add_material",
+            "add_body", "remove_body", "drive_body")
 
 
 class Player:
@@ -174,7 +183,8 @@ class Player:
         """Play the next frame's calls; False when the log is over (its calls after the last
         step are made then)."""
         for name, positional, keywords in self._calls:
-            getattr(self.sim, name)(*decode(positional), **{k: decode(v) for k, v in keywords.items()})
+            getattr(self.sim, name)(*decode(positional, self.sim),
+                                    **{k: decode(v, self.sim) for k, v in keywords.items()})
             if name == "step":
                 return True
         return False

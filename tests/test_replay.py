@@ -127,3 +127,26 @@ def test_recording_costs_a_frame_nothing_it_does_not_hold():
         a.step(1 / 60)
         b.step(1 / 60)
     assert same(a, b)
+
+
+def test_bodies_added_pushed_and_removed_replay_bit_for_bit():
+    sim = pool("dfsph")
+    log = sim.record_inputs()
+    crate = sim.add_body("box", size=(0.24, 0.12), density=500.0, position=(0.3, 0.6))
+    ball = sim.add_body("circle", radius=0.08, density=700.0, position=(0.7, 0.7))
+    for k in range(12):
+        if k == 3:
+            crate.apply_impulse((2.0, 1.0), point=crate.position + (0.05, 0.0))
+            ball.velocity = (-1.0, 0.0)
+        if k == 5:
+            crate.apply_force((0.0, 30.0))
+            ball.angular_velocity = 3.0
+        if k == 8:
+            sim.remove_body(ball)
+        sim.step(1 / 60)
+    sim.stop_recording()
+    assert {"add_body", "drive_body", "remove_body"} <= {name for name, *_ in log.calls}
+    again = replay(log, Simulation)
+    assert same(again, sim) and len(again.bodies) == 1
+    assert np.array_equal(again.bodies[0].position, crate.position)
+    assert again.bodies[0].angle == crate.angle
