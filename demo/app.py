@@ -17,6 +17,7 @@ import numpy as np
 import pygame
 
 from engine import Simulation, scenes
+from engine.bodies import world_outline
 from engine.replay import InputLog, Player
 from systems.stir_sweep import StirPath  # noqa: F401  (the --stir path; demo.app.StirPath)
 
@@ -26,6 +27,7 @@ from .view3d import View3D
 FRAME_DT = 1.0 / 60.0
 BACKGROUND = (18, 20, 26)
 WALLS = (92, 98, 112)
+BODY, BODY_EDGE = (176, 126, 74), (84, 56, 30)
 HUD_HEIGHT = 44
 HUD_TEXT = (205, 212, 224)
 
@@ -46,6 +48,7 @@ DEMO_SCENES = [
     ("a weightless drop with surface tension (a square pulls itself round)", "drop", {}),
     ("3D pool (fast preset, a scripted stirrer)", "pool_3d", {}),   # Tab from 2, 6
     ("3D honey (implicit viscosity)", "honey_3d", {}),
+    ("crates, a ball and a plank: floating bodies", "crates", {}),
 ]
 
 
@@ -269,6 +272,7 @@ class DemoApp:
                               container=tank)
         self.screen.set_clip(tank)          # obstacles on a wall reach into it (obstacle.py)
         self.draw_obstacles()
+        self.draw_bodies()
         self.screen.set_clip(None)
         stirrer = self.sim.stirrer
         if stirrer is not None:
@@ -291,6 +295,13 @@ class DemoApp:
                 pygame.draw.rect(self.screen, WALLS, cam.rect(p[:2], p[3:5]))
             else:
                 pygame.draw.polygon(self.screen, WALLS, cam.to_screen(obstacles.vertices[a:b]))
+
+    def draw_bodies(self):
+        """Floating bodies (engine/bodies.py) as wooden shapes with a dark outline."""
+        for body in self.sim.bodies:
+            outline = self.camera.to_screen(world_outline(self.sim, body))
+            pygame.draw.polygon(self.screen, BODY, outline)
+            pygame.draw.polygon(self.screen, BODY_EDGE, outline, 2)
 
     def draw_hud(self):
         """Two lines in the strip above the tank (the camera keeps the water below it)."""
