@@ -90,6 +90,9 @@ class Body:
 
     def _drive(self, action, value, point):
         bodies, k = self._rows()
+        if bodies.external[k]:
+            raise ValueError(f"{self!r} is integrated by another physics engine (pymunk): "
+                             f"push its own body instead")
         if action == "velocity":
             bodies.velocity[k] = checks.vector("velocity", value, 2)
         elif action == "angular_velocity":
@@ -168,8 +171,10 @@ def _outline(shape, size, radius, points):
 
 def add_body(sim, shape, size=None, radius=None, points=None, density=None, mass=None,
              position=None, angle=0.0, velocity=None, angular_velocity=0.0, restitution=0.2,
-             friction=0.5, drag=None) -> Body:
-    """Check and add one body (see ``GameAPI.add_body``); returns its handle."""
+             friction=0.5, drag=None, inertia=None, external=False) -> Body:
+    """Check and add one body (see ``GameAPI.add_body``); returns its handle. ``inertia``
+    (kg m²) replaces the one of the shape and mass; ``external`` hands its integration to
+    another physics engine (systems/rigid_body.py, engine/pymunk_bridge.py)."""
     if sim.dim != 2:
         raise ValueError("floating bodies are 2D only so far (dim=2)")
     checks.choice("shape", shape, SHAPES)
@@ -180,6 +185,8 @@ def add_body(sim, shape, size=None, radius=None, points=None, density=None, mass
         density = checks.number("density", density, positive=True)
         mass = density * area
     mass = checks.number("mass", mass, positive=True)
+    inertia = mass * gyration if inertia is None else checks.number("inertia", inertia,
+                                                                    positive=True)
     pos = checks.vector("position", position, 2)
     angle = checks.number("angle", angle)
     vel = np.zeros(2) if velocity is None else checks.vector("velocity", velocity, 2)
@@ -211,17 +218,27 @@ def add_body(sim, shape, size=None, radius=None, points=None, density=None, mass
     bodies = sim.components_of(RigidBodies) or sim.attach(RigidBodies())
     body_id = bodies.next_id
     bodies.append(dict(ids=body_id, kind=kind, params=params, position=centre, angle=angle,
-                       velocity=vel, omega=omega, mass=mass, inertia=mass * gyration,
+                       velocity=vel, omega=omega, mass=mass, inertia=inertia,
                        volume=area, radius=float(np.max(np.hypot(outline[:, 0], outline[:, 1]))),
                        restitution=restitution, friction=friction, drag=drag,
                        force=np.zeros(2), torque=0.0, fluid_force=np.zeros(2), fluid_torque=0.0,
                        applied_force=np.zeros(2), applied_torque=0.0, impulse=np.zeros(2),
-                       angular_impulse=0.0), verts, local)
+                       angular_impulse=0.0, external=int(bool(external)),
+                       frame_impulse=np.zeros(2), frame_angular_impulse=0.0), verts, local)
     speed = np.hypot(bodies.velocity[:, 0], bodies.velocity[:, 1])
     bodies.max_speed = float(np.max(speed + np.abs(bodies.omega) * bodies.radius))
     place(bodies, sim.component(BoundaryParticles), sim.component(CellGrid))
     sim.remove_particles(lambda x: inside(x, one))
     return Body(sim, body_id)
+
+
+def place_all(sim):
+    """Put every body's boundary particles where its pose says, after poses were set from
+    outside (engine/pymunk_bridge.py), and refresh the speed the time step reads."""
+    bodies = sim.components_of(RigidBodies)
+    place(bodies, sim.component(BoundaryParticles), sim.component(CellGrid))
+    speed = np.hypot(bodies.velocity[:, 0], bodies.velocity[:, 1])
+    bodies.max_speed = float(np.max(speed + np.abs(bodies.omega) * bodies.radius))
 
 
 def remove_body(sim, body: Body):

@@ -143,6 +143,9 @@ class FluidBody:
         pos = np.concatenate([b.position, np.asarray(positions, self.dtype)])
         vol = np.concatenate([b.volume, np.full(len(positions), b.volume[0], self.dtype)])
         own = np.concatenate([b.owner, np.full(len(positions), owner, np.int64)])
+        if b.moving:
+            b.velocity = np.concatenate([b.velocity, np.zeros((len(positions), b.velocity.shape[1]),
+                                                              b.velocity.dtype)])
         b.position, b.volume, b.owner = pos, vol, own
         boundary.resort(b, self.grid)
 

@@ -125,6 +125,19 @@ class FluidProcessor(esper.Processor):
             esper.dispatch_event(name, *event_args)
         return info
 
+    def substep_length(self) -> float:
+        """The substep the next frame would start with: ``substep_limit`` now, in the body's
+        world (it sets each fluid's ``max_speed``, as a frame's start does)."""
+        def plan():
+            bodies = esper.get_components(Fluid, Kernel, StepControl, Velocity)
+            for _, (fluid, _, control, vel) in bodies:
+                control.max_speed = self.max_speed(vel.data, fluid.count)
+            return substep_limit(bodies)
+        if self.world is None or esper.current_world == self.world:
+            return plan()
+        with WorldSwitch(self.world):
+            return plan()
+
     def _advance(self, frame_dt):
         active = [s for s in self.systems if esper.get_components(*s.requires)]
         bodies = esper.get_components(Fluid, Kernel, StepControl, Velocity)

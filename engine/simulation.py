@@ -309,6 +309,12 @@ class Simulation(GameAPI):
     timings = property(lambda self: dict(self._processor.timings),
                        doc="{system name: ms spent in it during the last step()}.")
     last_step = property(lambda self: self._processor.last_step, doc="StepInfo of the last step().")
+
+    @property
+    def substep_length(self) -> float:
+        """The longest substep (s) the water would take now: its CFL, force and viscous
+        limits and ``max_dt`` (engine/schedule.py's ``substep_limit``)."""
+        return self._processor.substep_length()
     count = property(lambda self: self._body.count, doc="Number of particles.")
     positions = property(lambda self: self._body.rows("position"), doc="(N, dim) m, a copy.")
     velocities = property(lambda self: self._body.rows("velocity"), doc="(N, dim) m/s, a copy.")

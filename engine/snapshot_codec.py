@@ -241,8 +241,15 @@ class Decoder:
         if not isinstance(fields, dict) or "t" in node:
             raise SnapshotError(f"{path}: {name} without its attributes")
         declared = {f.name: f for f in dataclasses.fields(cls)} if dataclasses.is_dataclass(cls) else {}
-        for attr in declared:
-            if attr not in fields:
+        defaults = {}
+        for attr, spec in declared.items():
+            if attr in fields:
+                continue
+            if spec.default_factory is not dataclasses.MISSING:    # a field added since
+                defaults[attr] = spec.default_factory()
+            elif spec.default is not dataclasses.MISSING:
+                defaults[attr] = spec.default
+            else:
                 raise SnapshotError(f"{path}: missing field {attr!r} of {name}")
         for attr in fields:
             if (not isinstance(attr, str) or not attr.isidentifier() or attr.startswith("__")
@@ -264,6 +271,11 @@ class Decoder:
         if reuse:
             self.claimed.add(id(obj))
         self.memo[number] = obj
+        for attr, value in defaults.items():
+            if reuse:
+                self.ops.append((obj, attr, value))
+            else:
+                object.__setattr__(obj, attr, value)
         for attr, sub in fields.items():
             if attr in declared:
                 check_type(sub, declared[attr], f"{path}.{attr}")

@@ -26,15 +26,15 @@ from systems.drain import Drain
 from systems.emit import Emitter
 from systems.obstacle import Obstacles
 from systems.pbf import PBF
+from systems.rigid_body import RigidBodies
 from systems.stir import MODES
 from systems.stir_sweep import StirPath
 
 from .snapshot_codec import MAX_DEPTH, SnapshotError, classes
+from .snapshot_rules_boundary import F64, FLOATS, bodies_rule, obstacles_rule, walls_rule
 
 MAX_ROWS = 1 << 28          # particle rows a file may hold
 MAX_STRIDE = 4096           # neighbours a list may hold
-FLOATS = ("float32", "float64")
-F64 = ("float64",)
 
 
 def array_keys(world) -> set[str]:
@@ -271,20 +271,6 @@ def _grid(c, cls, node, path):
     c.int(node, "sorted_rows", path, -1, c.count)
 
 
-def _walls(c, cls, node, path):
-    m = c.walls
-    c.finite(c.array(node, "position", path, FLOATS, (m, c.dim)), f"{path}.position")
-    volume = c.finite(c.array(node, "volume", path, FLOATS, (m,)), f"{path}.volume")
-    c.within(volume, f"{path}.volume", np.finfo(volume.dtype).tiny, math.inf)
-    start = c.array(node, "start", path, ("int32",), (c.cells + 1,))
-    c.within(start, f"{path}.start", 0, m)
-    if np.any(np.diff(start) < 0):
-        raise SnapshotError(f"{path}.start: decreases")
-    # −1 the walls, k obstacle k, −2 − k floating body k (systems/rigid_body.py)
-    c.within(c.array(node, "owner", path, ("int64",), (m,)), f"{path}.owner", -1 - c.bodies,
-             c.obstacles - 1)
-
-
 def _fixed(c, cls, node, path):
     """Kernel and Domain: what the settings determine."""
     if cls is Kernel:
@@ -308,22 +294,6 @@ def _control(c, cls, node, path):
         c.number(node, name, path, finite=False, positive=True)
     for name in ("min_dt", "max_speed", "max_acceleration", "source_speed", "signal_speed"):
         c.number(node, name, path, lo=0.0)
-
-
-def _obstacles(c, cls, node, path):
-    o = c.obstacles
-    c.within(c.array(node, "kinds", path, ("int64",), (o,)), f"{path}.kinds", 0, 2)
-    vertices = c.finite(c.array(node, "vertices", path, F64, (None, 2)), f"{path}.vertices")
-    first = c.array(node, "first", path, ("int64",), (o,))
-    last = c.array(node, "last", path, ("int64",), (o,))
-    c.within(first, f"{path}.first", 0, len(vertices))
-    c.within(last, f"{path}.last", 0, len(vertices))
-    if np.any(first > last):
-        raise SnapshotError(f"{path}.first: after last")
-    for name, shape in (("params", (o, 7)), ("amplitude", (o, 3)), ("period", (o,)),
-                        ("start", (o,)), ("offset", (o, 3)), ("velocity", (o, 3))):
-        c.finite(c.array(node, name, path, F64, shape), f"{path}.{name}")
-    c.within(c.array(node, "period", path, F64, (o,)), f"{path}.period", 1e-300, math.inf)
 
 
 def _solver(c, cls, node, path):
@@ -374,7 +344,8 @@ def _path(c, cls, node, path):
 
 
 RULES = ((ParticleArray, _particles), (Phase, _phase), (NeighbourList, _neighbours),
-         (CellGrid, _grid), (BoundaryParticles, _walls), (Kernel, _fixed), (Domain, _fixed),
-         (StepControl, _control), (Obstacles, _obstacles), (DFSPH, _solver), (PBF, _solver),
+         (CellGrid, _grid), (BoundaryParticles, walls_rule), (Kernel, _fixed), (Domain, _fixed),
+         (StepControl, _control), (Obstacles, obstacles_rule), (DFSPH, _solver), (PBF, _solver),
          (WCSPH, _solver), (Emitter, _effect), (Drain, _effect), (Stirrer, _effect),
-         (Gravity, _effect), (Box, _effect), (Ball, _effect), (StirPath, _path))
+         (Gravity, _effect), (Box, _effect), (Ball, _effect), (StirPath, _path),
+         (RigidBodies, bodies_rule))

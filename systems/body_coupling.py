@@ -104,9 +104,13 @@ class BodyPushOut(esper.Processor):
                      bodies.first, bodies.last, bodies.vertices, out)
             total = np.zeros((bodies.count, 3))
             reduce_rows(out, n, total)
-            # the momentum the particles lost goes to the body at once (it has moved already)
-            bodies.velocity += total[:, :2] / bodies.mass[:, None]
-            bodies.omega += total[:, 2] / bodies.inertia
+            # the momentum the particles lost goes to the body at once (it has moved already);
+            # an external body's engine gets it with the frame's impulse
+            own = bodies.external == 0
+            bodies.velocity[own] += total[own, :2] / bodies.mass[own, None]
+            bodies.omega[own] += total[own, 2] / bodies.inertia[own]
+            bodies.frame_impulse[~own] += total[~own, :2]
+            bodies.frame_angular_impulse[~own] += total[~own, 2]
 
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)

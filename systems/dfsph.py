@@ -127,7 +127,8 @@ class DFSPHDivergence(esper.Processor):
                 continue
             s.divergence_iterations_used = solve(
                 *args, rho.data, s.factor, vel.data, dt, 0, s.divergence_tolerance, 1,
-                s.divergence_iterations, s.kappa, s.kappa_sum, s.error, None, max_rate, phases)
+                s.divergence_iterations, s.kappa, s.kappa_sum, s.error, None, max_rate, phases,
+                boundary.velocity if boundary.moving else None)
 
 
 class DFSPHPressure(esper.Processor):
@@ -149,7 +150,8 @@ class DFSPHPressure(esper.Processor):
                                  s.v_star, dt, 1, s.tolerance, s.min_iterations,
                                  s.max_iterations, s.kappa, s.kappa_sum, s.error, warm.data,
                                  material.rest_density * control.correction_speed / kernel.h
-                                 / s.max_iterations, _phases(ent))
+                                 / s.max_iterations, _phases(ent),
+                                 boundary.velocity if boundary.moving else None)
             s.density_error_pct = finish(vel.data, acc.data, gravity.vector, rho.data,
                                          s.kappa_sum, s.error, n, dt, s.v_star, p.data)
 
@@ -187,12 +189,18 @@ def pair_divergence(pos, vel, i, j, h, c_grad):
 
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
 def add_wall_divergence(pos, vel, i, b_pos, b_volume, b_index, b_count, h, c_grad, density,
-                        div):
-    """div + Σ_b density·V_b vᵢ·∇Wᵢ_b (walls at rest; 1.0 sums V_b vᵢ·∇W alone)."""
+                        div, b_vel, moving):
+    """div + Σ_b density·V_b (vᵢ − v_b)·∇Wᵢ_b (1.0 sums V_b (vᵢ − v_b)·∇W alone); v_b = 0
+    unless ``moving`` (then ``b_vel`` holds it: floating bodies, 2D)."""
     for k in range(b_count[i]):
         b = b_index[i, k]
         gx, gy, gz = spiky_gradient(pos, i, b_pos, b, h, c_grad)
-        dv = vel[i, 0] * gx + vel[i, 1] * gy
+        vx = vel[i, 0]
+        vy = vel[i, 1]
+        if moving:
+            vx -= b_vel[b, 0]
+            vy -= b_vel[b, 1]
+        dv = vx * gx + vy * gy
         if pos.shape[1] == 3:
             dv += vel[i, 2] * gz
         div += density * b_volume[b] * dv
@@ -235,7 +243,8 @@ def compute_factors(pos, mass, n, index, count, b_pos, b_volume, b_index, b_coun
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
 def _source(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad,
-            rest_density, rho, factor, vel, dt, density_mode, max_rate, kappa, error):
+            rest_density, rho, factor, vel, dt, density_mode, max_rate, kappa, error, b_vel,
+            moving):
     """Per particle: the error to remove (density: max(ρ* − ρ0, 0); divergence:
     max(Dρ/Dt, 0)·dt) in units of ρ0, and the κ that removes it. One iteration removes at most
     ``max_rate``·dt, ρ0 c/(h · max iterations), so that all iterations of a step together
@@ -247,7 +256,7 @@ def _source(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_
             j = index[i, k]
             div += mass[j] * pair_divergence(pos, vel, i, j, h, c_grad)
         div = add_wall_divergence(pos, vel, i, b_pos, b_volume, b_index, b_count, h, c_grad,
-                                  rest_density, div)
+                                  rest_density, div, b_vel, moving)
         store_source(i, rho[i], div, rest_density, max_rate, dt, density_mode, factor, kappa,
                      error)
 
@@ -306,7 +315,7 @@ def compute_factors_phases(pos, mass, n, index, count, b_pos, b_volume, b_index,
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
 def _source_phases(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad,
                    phase, rest_density, rho, factor, vel, dt, density_mode, max_rate, kappa,
-                   error):
+                   error, b_vel, moving):
     """``_source`` of a body of several materials: ρ0ᵢ per particle, Dρᵢ/Dt with mᵢ, and
     ``max_rate`` per unit of rest density."""
     for i in numba.prange(n):
@@ -314,7 +323,7 @@ def _source_phases(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count
         for k in range(count[i]):
             div += pair_divergence(pos, vel, i, index[i, k], h, c_grad)
         wall = add_wall_divergence(pos, vel, i, b_pos, b_volume, b_index, b_count, h, c_grad,
-                                   1.0, 0.0)
+                                   1.0, 0.0, b_vel, moving)
         r0 = rest_density[phase[i]]
         store_source(i, rho[i], mass[i] * div + r0 * wall, r0, max_rate * r0, dt, density_mode,
                      factor, kappa, error)
@@ -355,7 +364,8 @@ def _accumulate(kappa_sum, kappa, n):
 
 def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad, rest_density,
           rho, factor, vel, dt, density_mode, tolerance_pct, min_iterations,
-          max_iterations, kappa, kappa_sum, error, warm, max_rate, phases=None):
+          max_iterations, kappa, kappa_sum, error, warm, max_rate, phases=None,
+          boundary_velocity=None):
     """Jacobi iterations on ``vel`` until the mean error ≤ tolerance (percent); returns the
     number of iterations. ``kappa_sum`` collects κ over the iterations.
 
@@ -369,7 +379,10 @@ def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_gr
 
     ``phases`` (phase per particle, rest density per material) switches to the kernels of a
     body of several materials; ``max_rate`` is then read per unit of ``rest_density`` and
-    applied to each particle's own ρ0."""
+    applied to each particle's own ρ0. ``boundary_velocity`` (M, 2): the boundary particles'
+    velocities where they move (None: at rest)."""
+    moving = boundary_velocity is not None
+    b_vel = boundary_velocity if moving else b_pos[:0]
     source, correct = _source, _correct
     args = (pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad, rest_density,
             rho)
@@ -385,7 +398,7 @@ def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_gr
         correct(*args, kappa, vel, dt)
     iterations = 0
     while iterations < max_iterations:
-        source(*args, factor, vel, dt, density_mode, max_rate, kappa, error)
+        source(*args, factor, vel, dt, density_mode, max_rate, kappa, error, b_vel, moving)
         if iterations >= min_iterations and fixed_order_mean(error, n) <= tolerance:
             break
         correct(*args, kappa, vel, dt)

@@ -70,6 +70,12 @@ class RigidBodies:
     applied_torque: np.ndarray = field(default_factory=lambda: np.zeros(0))
     impulse: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     angular_impulse: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    # 1: another physics engine integrates the body (engine/pymunk_bridge.py). Flot then moves
+    # it at its velocity through the frame and sums what the water gives it into
+    # frame_impulse / frame_angular_impulse (N s, N m s about the pose) for that engine to take
+    external: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    frame_impulse: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    frame_angular_impulse: np.ndarray = field(default_factory=lambda: np.zeros(0))
     # boundary particles in the body frame: body k's are rows local_first[k]:local_last[k]
     local: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     local_first: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
@@ -79,7 +85,8 @@ class RigidBodies:
     ROWS = ("ids", "kind", "params", "first", "last", "position", "angle", "velocity", "omega",
             "mass", "inertia", "volume", "radius", "restitution", "friction", "drag", "force",
             "torque", "fluid_force", "fluid_torque", "applied_force", "applied_torque",
-            "impulse", "angular_impulse", "local_first", "local_last")
+            "impulse", "angular_impulse", "external", "frame_impulse", "frame_angular_impulse",
+            "local_first", "local_last")
 
     @property
     def count(self) -> int:
@@ -124,23 +131,32 @@ def place(bodies: RigidBodies, boundary: BoundaryParticles, grid: CellGrid):
     keep = boundary.owner >= -1
     dtype = boundary.position.dtype
     world = np.zeros((len(bodies.local), 2), dtype)
+    speed = np.zeros((len(bodies.local), 2), dtype)
     owner = np.zeros(len(bodies.local), np.int64)
-    world_points(bodies.local, bodies.position, bodies.angle, bodies.local_first,
-                 bodies.local_last, world, owner)
+    world_points(bodies.local, bodies.position, bodies.angle, bodies.velocity, bodies.omega,
+                 bodies.local_first, bodies.local_last, world, speed, owner)
     volume = boundary.volume[0] if len(boundary.volume) else 0.0
+    still = (boundary.velocity[keep] if boundary.moving
+             else np.zeros((int(keep.sum()), 2), dtype))
     boundary.position = np.ascontiguousarray(np.concatenate([boundary.position[keep], world]))
     boundary.volume = np.concatenate([boundary.volume[keep], np.full(len(world), volume, dtype)])
     boundary.owner = np.concatenate([boundary.owner[keep], owner])
+    boundary.velocity = np.ascontiguousarray(np.concatenate([still, speed]))
     resort(boundary, grid)
 
 
 @numba.njit(cache=True)
-def world_points(local, position, angle, first, last, out, owner):
+def world_points(local, position, angle, velocity, omega, first, last, out, speed, owner):
+    """Each body's boundary particles in the world, with their velocity v + ω × r."""
     for k in range(len(position)):
         c, s = np.cos(angle[k]), np.sin(angle[k])
         for r in range(first[k], last[k]):
-            out[r, 0] = position[k, 0] + c * local[r, 0] - s * local[r, 1]
-            out[r, 1] = position[k, 1] + s * local[r, 0] + c * local[r, 1]
+            rx = c * local[r, 0] - s * local[r, 1]
+            ry = s * local[r, 0] + c * local[r, 1]
+            out[r, 0] = position[k, 0] + rx
+            out[r, 1] = position[k, 1] + ry
+            speed[r, 0] = velocity[k, 0] - omega[k] * ry
+            speed[r, 1] = velocity[k, 1] + omega[k] * rx
             owner[r] = BODY_OWNER - k
 
 
@@ -157,7 +173,8 @@ class BodyIntegrate(esper.Processor):
             integrate(
                 bodies.position, bodies.angle, bodies.velocity, bodies.omega, bodies.mass,
                 bodies.inertia, bodies.force, bodies.torque, bodies.applied_force,
-                bodies.applied_torque, bodies.impulse, bodies.angular_impulse,
+                bodies.applied_torque, bodies.impulse, bodies.angular_impulse, bodies.external,
+                bodies.frame_impulse, bodies.frame_angular_impulse,
                 gravity.vector.astype(np.float64), dt)
             bodies.fluid_force[:] = bodies.force
             bodies.fluid_torque[:] = bodies.torque
@@ -166,9 +183,10 @@ class BodyIntegrate(esper.Processor):
             wall_contacts(bodies.position, bodies.angle, bodies.velocity, bodies.omega,
                           bodies.mass, bodies.inertia, bodies.kind, bodies.params, bodies.first,
                           bodies.last, bodies.vertices, bodies.restitution, bodies.friction,
-                          domain.lo.astype(np.float64), domain.hi.astype(np.float64))
+                          bodies.external, domain.lo.astype(np.float64),
+                          domain.hi.astype(np.float64))
             body_contacts(bodies.position, bodies.velocity, bodies.mass, bodies.radius,
-                          bodies.restitution)
+                          bodies.restitution, bodies.external)
             place(bodies, boundary, grid)
             speed = np.hypot(bodies.velocity[:, 0], bodies.velocity[:, 1])
             bodies.max_speed = float(np.max(speed + np.abs(bodies.omega) * bodies.radius))
@@ -188,10 +206,21 @@ class BodyFrame(esper.Processor):
 
 @numba.njit(cache=True)
 def integrate(x, angle, v, omega, mass, inertia, force, torque, applied, applied_torque,
-              impulse, angular_impulse, gravity, dt):
+              impulse, angular_impulse, external, frame_impulse, frame_angular_impulse, gravity,
+              dt):
     """v += dt (F/m + g) + J/m, ω += dt τ/I + L/I, then x += dt v, θ += dt ω; the impulses are
-    spent."""
+    spent. An external body keeps v and ω (its own engine integrates it): the water's
+    dt F and dt τ go to its frame impulse, and it drifts at its velocity."""
     for k in range(len(mass)):
+        if external[k]:
+            for d in range(2):
+                frame_impulse[k, d] += dt * force[k, d] + impulse[k, d]
+                impulse[k, d] = 0.0
+                x[k, d] += dt * v[k, d]
+            frame_angular_impulse[k] += dt * torque[k] + angular_impulse[k]
+            angular_impulse[k] = 0.0
+            angle[k] += dt * omega[k]
+            continue
         for d in range(2):
             v[k, d] += dt * ((force[k, d] + applied[k, d]) / mass[k] + gravity[d]) + impulse[k, d] / mass[k]
             impulse[k, d] = 0.0
@@ -225,16 +254,19 @@ def _hull(k, angle, x, kind, params, first, last, vertices, out):
 
 @numba.njit(cache=True)
 def wall_contacts(x, angle, v, omega, mass, inertia, kind, params, first, last, vertices,
-                  restitution, friction, lo, hi):
+                  restitution, friction, external, lo, hi):
     """Each body against the box's four walls: every collider point beyond a wall is a
     contact; sequential impulses (accumulated, never pulling) with restitution above
-    BOUNCE_SPEED and Coulomb friction, then the deepest penetration per wall is undone."""
+    BOUNCE_SPEED and Coulomb friction, then the deepest penetration per wall is undone.
+    External bodies are left to their own engine."""
     most = 4
     for k in range(len(mass)):
         if kind[k] == 2:
             most = max(most, last[k] - first[k])
     pts = np.zeros((most, 2))
     for k in range(len(mass)):
+        if external[k]:
+            continue
         n = _hull(k, angle, x, kind, params, first, last, vertices, pts)
         radius = params[k, 3] if kind[k] == CIRCLE else 0.0
         if n == 0:                     # circle: its extreme point towards each wall
@@ -302,11 +334,14 @@ def _solve_wall(k, axis, nrm, contact, count, v, omega, mass, inertia, e, mu):
 
 
 @numba.njit(cache=True)
-def body_contacts(x, v, mass, radius, restitution):
+def body_contacts(x, v, mass, radius, restitution, external):
     """Every pair of bodies as circles of their bounding radius: overlap undone in proportion
-    to the inverse masses, the approach removed (restitution: the smaller of the two)."""
+    to the inverse masses, the approach removed (restitution: the smaller of the two). Pairs
+    with an external body are its engine's to resolve."""
     for a in range(len(mass)):
         for b in range(a + 1, len(mass)):
+            if external[a] or external[b]:
+                continue
             dx = x[b, 0] - x[a, 0]
             dy = x[b, 1] - x[a, 1]
             d = np.sqrt(dx * dx + dy * dy)

@@ -149,12 +149,12 @@ def test_a_dense_box_sinks_and_rests_on_the_floor_without_jitter(solver):
 
 
 DEEP = pytest.mark.xfail(strict=True, reason="bodies float about a quarter too deep at density "
-                         "500 (both solvers) and DFSPH's at 250: docs/bodies.md")
+                         "500 (both solvers): docs/bodies.md")
 
 
 @pytest.mark.parametrize("solver, density", [("pbf", 250.0),
                                              pytest.param("pbf", 500.0, marks=DEEP),
-                                             pytest.param("dfsph", 250.0, marks=DEEP),
+                                             ("dfsph", 250.0),
                                              pytest.param("dfsph", 500.0, marks=DEEP)])
 def test_archimedes_a_box_floats_with_its_density_ratio_submerged(solver, density):
     _, _, fraction, _ = settle(solver, density)

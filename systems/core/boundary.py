@@ -58,3 +58,5 @@ def resort(boundary, grid):
     boundary.position = np.ascontiguousarray(pos[order])
     boundary.volume = boundary.volume[order].copy()
     boundary.owner = boundary.owner[order].copy()
+    if len(boundary.velocity) == len(pos):
+        boundary.velocity = np.ascontiguousarray(boundary.velocity[order])

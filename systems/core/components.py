@@ -248,8 +248,16 @@ class BoundaryParticles:
     position: np.ndarray         # (M, dim)
     volume: np.ndarray           # (M,) m^dim
     start: np.ndarray            # (cells+1,) int32, like CellGrid.start
-    # (M,) int64: −1 for the walls, k for obstacle k (systems/obstacle.py moves its own)
+    # (M,) int64: −1 for the walls, k for obstacle k (systems/obstacle.py moves its own),
+    # −2 − k floating body k (systems/rigid_body.py)
     owner: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    # (M, dim) velocities where boundaries move (floating bodies set them), or no rows: all at
+    # rest. DFSPH's divergence and density predictions read them.
+    velocity: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+
+    @property
+    def moving(self) -> bool:
+        return len(self.velocity) == len(self.position) and len(self.velocity) > 0
 
 
 # --- effects ---------------------------------------------------------------------------------
