@@ -12,6 +12,8 @@ Modes (one per run):
     python -m demo.bench --drops [--rows 1,11]   # surface-tension drop periods vs Lamb's
                                                  # (demo/bench_drops.py)
     python -m demo.bench --snapshot              # snapshot/restore/save/load costs
+    python -m demo.bench --bodies                # floating boxes: Flot's and pymunk's clocks
+                                                 # (demo/bench_bodies.py)
 
 Kernel compilation (or the numba cache load) happens in a warm-up run on a small scene first
 and is reported as ``compile_s``, excluded from every other figure.
@@ -67,6 +69,9 @@ def parse_args(argv=None):
     p.add_argument("--snapshot", action="store_true",
                    help="what snapshot, restore, save and load cost at 20,000 and 100,000 "
                    "particles (demo/bench_snapshot.py)")
+    p.add_argument("--bodies", action="store_true",
+                   help="floating boxes of density 250, 500, 2000 moved by Flot and by pymunk "
+                   "(once a frame, each substep): draught, bobbing, tilt (demo/bench_bodies.py)")
     p.add_argument("--rows", default=None,
                    help="with --drops: the table's rows to run, by number, e.g. 1,4 or 1-3,11 "
                    "(default: all 13, 10-15 min on the 2-core machine unshared; 1-11 about 2 min;"
@@ -276,17 +281,25 @@ def main(argv=None):
             print_targets(result)
         return
     if args.effects:
-        from demo.bench_effects import effects_table, print_table
+        from demo.bench_effects import coupling_rows, effects_table, print_coupling, print_table
         particles = args.particles if "--particles" in argv else 5000
         rows = effects_table(particles, args.frames)
+        coupling = coupling_rows(frames=2 * args.frames)
         if args.json:
-            print(json.dumps(rows))
+            print(json.dumps(dict(effects=rows, bodies=coupling)))
         else:
             print_table(rows, particles, args.frames)
+            print_coupling(coupling)
         return
     if args.snapshot:
         from demo.bench_snapshot import run as snapshot_costs
         rows = snapshot_costs(out=None if args.json else _print_now)
+        if args.json:
+            print(json.dumps(rows))
+        return
+    if args.bodies:
+        from demo.bench_bodies import run as bodies_table
+        rows = bodies_table(out=(lambda line: None) if args.json else _print_now)
         if args.json:
             print(json.dumps(rows))
         return

@@ -74,6 +74,25 @@ def effects_table(particles=5000, frames=60):
     return rows
 
 
+def coupling_rows(particles=20000, frames=120, bodies=10):
+    """The game pool (demo.bench_targets.game_frames, fast preset, rendered) without and with
+    ``bodies`` floating crates: what coupling them costs a frame."""
+    from demo.bench_targets import game_frames
+    return [dict(bodies=n, **game_frames(particles, frames, bodies=n)) for n in (0, bodies)]
+
+
+def print_coupling(rows):
+    base, with_bodies = rows
+    print(f"\nfloating bodies in the stirred {base['particles']}-particle game pool (fast "
+          f"preset, rendered 1280x720), {base['frames']} frames: medians")
+    print("| bodies | sim ms | render ms | frame ms | substeps | Δ frame |")
+    print("|---|---|---|---|---|---|")
+    for r in rows:
+        delta = 100.0 * (r["frame_ms"] / base["frame_ms"] - 1.0)
+        print(f"| {r['bodies']} | {r['sim_ms']:.1f} | {r['render_ms']:.1f} | {r['frame_ms']:.1f} "
+              f"| {r['substeps_per_frame']:.2f} | {delta:+.1f} % |")
+
+
 def print_table(rows, particles, frames):
     print(f"effects on a 2D tank of ~{particles} particles (balanced preset), "
           f"{frames} frames of 1/60 s: medians over the frames, substeps a mean")

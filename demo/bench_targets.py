@@ -43,11 +43,17 @@ def _render_setup(sim, size=(1280, 720)):
     return screen, camera, camera.rect(lo, hi), MetaballRenderer()
 
 
-def game_frames(particles, frames, preset="fast"):
+def game_frames(particles, frames, preset="fast", bodies=0):
     """Median ms per frame of simulation, of render and of both, over ``frames`` frames of the
-    stirred pool after 30 frames of warm-up; the mean density error over the run (%)."""
+    stirred pool after 30 frames of warm-up; the mean density error over the run (%). With
+    ``bodies``, that many crates (0.6 × 0.3 m, density 500) float evenly across it."""
     from engine import measures, scenes
     sim = scenes.build("pool", particles=particles, preset=preset)
+    width = float(sim.domain[1][0])
+    surface = float(sim.positions[:, 1].max()) + 0.5 * sim.spacing
+    for k in range(bodies):
+        sim.add_body("box", size=(0.6, 0.3), density=500.0,
+                     position=(width * (k + 0.5) / bodies, surface))
     screen, camera, tank, renderer = _render_setup(sim)
     errors, sim_ms, draw_ms, total_ms, substeps = [], [], [], [], 0
     for k in range(30 + frames):

@@ -1,0 +1,81 @@
+"""``python -m demo.bench --bodies``: floating bodies, Flot's own integration against the pymunk
+bridge's two clocks (docs/bodies.md prints this table).
+
+The scene of tests/test_bodies.py: a 1.6 m pool 0.5 m deep at 2.5 cm spacing (hydrostatic), a
+0.5 × 0.25 m box placed at its expected draught, 3 s to settle, then 0.5 s measured: the mean
+submerged fraction, the bobbing (peak to peak of the height, in spacings), the largest tilt,
+the bottom's mean height above the floor (in spacings; for boxes that sink) and the ms per frame.
+Three ways to move the box: Flot integrates it (``sim.add_body``); pymunk does, stepped once a
+frame with the frame's impulse (``split=1``); pymunk does, stepped with each of the water's
+substeps (the bridge's default).
+"""
+import math
+import statistics
+import time
+
+import numpy as np
+
+from engine import Simulation
+
+S = 0.025
+HEIGHT, WIDTH = 0.25, 0.5
+WAYS = ("flot", "pymunk, once a frame", "pymunk, each substep")
+
+
+def _pool(solver):
+    sim = Simulation(2, domain=(1.6, 1.0), spacing=S, solver=solver)
+    sim.add_block((0.0, 0.0), (1.6, 0.5), hydrostatic=True)
+    return sim
+
+
+def settle(solver, density, way, settle_frames=180, frames=30):
+    """One row of the table (module docstring)."""
+    sim = _pool(solver)
+    y = 0.5 + HEIGHT / 2 - HEIGHT * min(density, 900.0) / 1000.0
+    if way == "flot":
+        body = sim.add_body("box", size=(WIDTH, HEIGHT), density=density, position=(0.8, y))
+        step = lambda: sim.step(1 / 60)      # noqa: E731
+    else:
+        import pymunk                        # the optional extra: only this row needs it
+        from engine.pymunk_bridge import couple
+        space = pymunk.Space()
+        space.gravity = (0.0, -9.81)
+        pm = pymunk.Body()
+        pm.position = (0.8, y)
+        shape = pymunk.Poly.create_box(pm, (WIDTH, HEIGHT))
+        shape.density, shape.friction = density, 0.5
+        space.add(pm, shape)
+        coupling = couple(sim, space, walls=True)
+        body = coupling.flot_bodies(pm)[0]
+        split = 1 if way == WAYS[1] else None
+        step = lambda: coupling.step(1 / 60, split)     # noqa: E731
+    for _ in range(settle_frames):
+        step()
+    fractions, heights, tilt, ms = [], [], 0.0, []
+    for _ in range(frames):
+        t0 = time.perf_counter()
+        step()
+        ms.append(1e3 * (time.perf_counter() - t0))
+        fractions.append(sim.submerged_fraction(body))
+        heights.append(body.position[1])
+        tilt = max(tilt, abs(math.remainder(body.angle, 2 * math.pi)))
+    h = np.array(heights)
+    return dict(solver=solver, density=density, way=way, fraction=float(np.mean(fractions)),
+                bob=float(np.ptp(h) / S), tilt=tilt, bottom=float((h.mean() - HEIGHT / 2) / S),
+                ms=statistics.median(ms))
+
+
+def run(solvers=("pbf", "dfsph"), densities=(250.0, 500.0, 2000.0), out=print):
+    rows = []
+    out("| solver | density | moved by | submerged | bobbing (spacings) | tilt (rad) "
+        "| bottom above floor (spacings) | ms/frame |")
+    out("|---|---|---|---|---|---|---|---|")
+    for solver in solvers:
+        for density in densities:
+            for way in WAYS:
+                r = settle(solver, density, way)
+                rows.append(r)
+                bottom = f"{r['bottom']:.2f}" if density > 1000 else "–"
+                out(f"| {solver} | {density:g} | {way} | {r['fraction']:.3f} | {r['bob']:.2f} "
+                    f"| {r['tilt']:.3f} | {bottom} | {r['ms']:.1f} |")
+    return rows
