@@ -74,17 +74,24 @@ def effects_table(particles=5000, frames=60):
     return rows
 
 
-def coupling_rows(particles=20000, frames=120, bodies=10):
+def coupling_rows(particles=20000, frames=120, bodies=10, repeats=3):
     """The game pool (demo.bench_targets.game_frames, fast preset, rendered) without and with
-    ``bodies`` floating crates: what coupling them costs a frame."""
+    ``bodies`` floating crates, alternating ``repeats`` times (the machine drifts between
+    runs): each figure the median over the repeats of each run's median."""
     from demo.bench_targets import game_frames
-    return [dict(bodies=n, **game_frames(particles, frames, bodies=n)) for n in (0, bodies)]
+    runs = {0: [], bodies: []}
+    for _ in range(repeats):
+        for n in runs:
+            runs[n].append(game_frames(particles, frames, bodies=n))
+    return [dict(bodies=n, repeats=repeats, **{k: statistics.median(r[k] for r in rs)
+                                               for k in rs[0]}) for n, rs in runs.items()]
 
 
 def print_coupling(rows):
     base, with_bodies = rows
     print(f"\nfloating bodies in the stirred {base['particles']}-particle game pool (fast "
-          f"preset, rendered 1280x720), {base['frames']} frames: medians")
+          f"preset, rendered 1280x720), {base['frames']:.0f} frames, the two alternated "
+          f"{base['repeats']} times: medians")
     print("| bodies | sim ms | render ms | frame ms | substeps | Δ frame |")
     print("|---|---|---|---|---|---|")
     for r in rows:

@@ -1,10 +1,11 @@
 """Two-way coupling of floating bodies (systems/rigid_body.py) and the water.
 
 Everything the water feels from a body's boundary particles is given back to the body, equal
-and opposite. Each fluid particle i adds its share into a per-particle, per-body row
-(``out[i, k] = (fx, fy, τ)``) in a parallel gather; a serial fixed-order sum over i then gives
-one force and one torque (about the centre of mass, from r = x_b − X_k) per body, so the result
-does not depend on the thread count.
+and opposite. The kernels run serially over the fluid particles in row order, adding each
+pair's share into one (fx, fy, τ) row per body (the torque about the centre of mass, from
+r = x_b − X_k): a fixed order, so the sums do not depend on the thread count, and only the
+few particles near a body do any work (measured in the 20k game pool with 10 crates: a
+parallel gather into per-particle rows cost 2.6 ms a frame, mostly zeroing those rows).
 
 * ``BodyDrag`` (FORCES): the boundary's viscous friction, aᵢ += (μ_k/ρᵢ) Σ_b V_b (v_b − vᵢ)
   ∇²W(rᵢ_b) with v_b = V_k + ω_k × r_b the body's own velocity there and μ_k the body's
@@ -40,25 +41,15 @@ COUPLED = (Fluid, RigidBodies, Position, Velocity, Mass, Density, Kernel, Materi
             BoundaryParticles, BoundaryNeighbours)
 
 
-def per_body(n, bodies):
-    return np.zeros((n, bodies.count, 3))
+def per_body(bodies):
+    """One (fx, fy, τ) row per body for the kernels to add into."""
+    return np.zeros((bodies.count, 3))
 
 
-def give(bodies, out, n, scale=1.0):
-    """Add the per-particle rows ``out`` (n, bodies, 3), summed in a fixed order, times
-    ``scale``, to each body's force and torque."""
-    total = np.zeros((bodies.count, 3))
-    reduce_rows(out, n, total)
-    bodies.force += scale * total[:, :2]
-    bodies.torque += scale * total[:, 2]
-
-
-@numba.njit(cache=True)
-def reduce_rows(out, n, total):
-    for i in range(n):
-        for k in range(out.shape[1]):
-            for c in range(3):
-                total[k, c] += out[i, k, c]
+def give(bodies, total):
+    """Add the rows ``total`` (bodies, 3) to each body's force and torque."""
+    bodies.force += total[:, :2]
+    bodies.torque += total[:, 2]
 
 
 class BodyDrag(esper.Processor):
@@ -72,7 +63,7 @@ class BodyDrag(esper.Processor):
             n = fluid.count
             if bodies.count == 0 or n == 0:
                 continue
-            out = per_body(n, bodies)
+            out = per_body(bodies)
             if np.any(bodies.drag > 0.0):
                 drag(pos.data, vel.data, mass.data, rho.data, n, bnbrs.index, bnbrs.count,
                      boundary.position, boundary.volume, boundary.owner, bodies.position,
@@ -85,7 +76,7 @@ class BodyDrag(esper.Processor):
                 reaction(pos.data, n, coef, bnbrs.index, bnbrs.count, boundary.position,
                          boundary.volume, boundary.owner, bodies.position, kernel.h,
                          kernel.spiky_grad, out)
-            give(bodies, out, n)
+            give(bodies, out)
 
 
 class BodyPushOut(esper.Processor):
@@ -98,12 +89,12 @@ class BodyPushOut(esper.Processor):
             n = fluid.count
             if bodies.count == 0 or n == 0 or dt <= 0.0:
                 continue
-            out = per_body(n, bodies)
-            push_out(pos.data, vel.data, mass.data, n, dt, bodies.position, bodies.angle,
+            total = per_body(bodies)
+            near = np.empty(n, np.uint8)
+            near_bodies(pos.data, n, bodies.position, bodies.radius, near)
+            push_out(pos.data, vel.data, mass.data, n, near, dt, bodies.position, bodies.angle,
                      bodies.velocity, bodies.omega, bodies.radius, bodies.kind, bodies.params,
-                     bodies.first, bodies.last, bodies.vertices, out)
-            total = np.zeros((bodies.count, 3))
-            reduce_rows(out, n, total)
+                     bodies.first, bodies.last, bodies.vertices, total)
             # the momentum the particles lost goes to the body at once (it has moved already);
             # an external body's engine gets it with the frame's impulse
             own = bodies.external == 0
@@ -113,12 +104,12 @@ class BodyPushOut(esper.Processor):
             bodies.frame_angular_impulse[~own] += total[~own, 2]
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+@numba.njit(fastmath=FASTMATH, cache=True)
 def reaction(x, n, coef, b_index, b_count, b_pos, b_volume, b_owner, body_x, h, c_grad, out):
-    """out[i, k] += coefᵢ Σ_{b of body k} V_b ∇W(xᵢ − x_b) and its torque about body k's
-    centre (the gradient of the WCSPH wall term: r clamped at COINCIDENT·h)."""
+    """out[k] += Σᵢ coefᵢ Σ_{b of body k} V_b ∇W(xᵢ − x_b) and its torque about body k's
+    centre (the gradient of the WCSPH wall term: r clamped at COINCIDENT·h), serially."""
     r_min = COINCIDENT * h
-    for i in numba.prange(n):
+    for i in range(n):
         ci = coef[i]
         if ci == 0.0:
             continue
@@ -131,17 +122,17 @@ def reaction(x, n, coef, b_index, b_count, b_pos, b_volume, b_owner, body_x, h, 
             g = ci * b_volume[b] * spiky_grad_factor(max(math.sqrt(r2), r_min), h, c_grad)
             fx = g * dx
             fy = g * dy
-            out[i, k, 0] += fx
-            out[i, k, 1] += fy
-            out[i, k, 2] += (b_pos[b, 0] - body_x[k, 0]) * fy - (b_pos[b, 1] - body_x[k, 1]) * fx
+            out[k, 0] += fx
+            out[k, 1] += fy
+            out[k, 2] += (b_pos[b, 0] - body_x[k, 0]) * fy - (b_pos[b, 1] - body_x[k, 1]) * fx
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+@numba.njit(fastmath=FASTMATH, cache=True)
 def drag(pos, vel, mass, rho, n, b_index, b_count, b_pos, b_volume, b_owner, body_x, body_v,
          body_w, mu, h, c_lap, acc, out):
     """Viscous friction between each fluid particle and the bodies' boundary particles (module
-    docstring): into aᵢ, and −mᵢ aᵢ into out[i, k]."""
-    for i in numba.prange(n):
+    docstring): into aᵢ, and −mᵢ aᵢ into out[k], serially."""
+    for i in range(n):
         for m in range(b_count[i]):
             b = b_index[i, m]
             k = BODY_OWNER - b_owner[b]
@@ -157,9 +148,9 @@ def drag(pos, vel, mass, rho, n, b_index, b_count, b_pos, b_volume, b_owner, bod
             acc[i, 1] += ay
             fx = -mass[i] * ax
             fy = -mass[i] * ay
-            out[i, k, 0] += fx
-            out[i, k, 1] += fy
-            out[i, k, 2] += rx * fy - ry * fx
+            out[k, 0] += fx
+            out[k, 1] += fy
+            out[k, 2] += rx * fy - ry * fx
 
 
 @numba.njit(inline="always", cache=True)
@@ -174,13 +165,30 @@ def _local_distance(x, y, k, body_x, c, s, kind, params, first, last, vertices):
 
 
 @numba.njit(parallel=True, cache=True)
-def push_out(pos, vel, mass, n, dt, body_x, angle, body_v, body_w, radius, kind, params, first,
+def near_bodies(pos, n, body_x, radius, near):
+    """nearᵢ = 1 where particle i is within some body's bounding circle (the only ones
+    ``push_out`` must look at), in parallel."""
+    for i in numba.prange(n):
+        flag = 0
+        for k in range(len(body_x)):
+            ex = pos[i, 0] - body_x[k, 0]
+            ey = pos[i, 1] - body_x[k, 1]
+            if ex * ex + ey * ey < radius[k] * radius[k]:
+                flag = 1
+                break
+        near[i] = flag
+
+
+@numba.njit(cache=True)
+def push_out(pos, vel, mass, n, near, dt, body_x, angle, body_v, body_w, radius, kind, params, first,
              last, vertices, out):
     """Each particle inside a body goes back where it entered, found by bisection on the
     segment from where it was relative to the body (x − dt (v − v_surface)) to where it is, or
     to the nearest face if it was inside already; its inward velocity relative to the surface
-    is removed and −mᵢ Δvᵢ recorded for the body in out[i, k]."""
-    for i in numba.prange(n):
+    is removed and −mᵢ Δvᵢ added to the body's out[k] (serially: few particles are inside)."""
+    for i in range(n):
+        if near[i] == 0:
+            continue
         for k in range(len(body_x)):
             x = pos[i, 0]
             y = pos[i, 1]
@@ -227,6 +235,6 @@ def push_out(pos, vel, mass, n, dt, body_x, angle, body_v, body_w, radius, kind,
                 vel[i, 1] += dvy
                 fx = -mass[i] * dvx
                 fy = -mass[i] * dvy
-                out[i, k, 0] += fx
-                out[i, k, 1] += fy
-                out[i, k, 2] += ex * fy - ey * fx
+                out[k, 0] += fx
+                out[k, 1] += fy
+                out[k, 2] += ex * fy - ey * fx

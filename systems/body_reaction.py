@@ -26,7 +26,7 @@ class BodyReaction(esper.Processor):
             n = fluid.count
             if bodies.count == 0 or n == 0 or dt <= 0.0:
                 continue
-            out = per_body(n, bodies)
+            out = per_body(bodies)
             pbf = esper.try_component(ent, PBF)
             if pbf is None:
                 coef = (mass.data[:n] * material.rest_density * p.data[:n]
@@ -43,4 +43,4 @@ class BodyReaction(esper.Processor):
                 reaction(x, n, coef.astype(np.float64), bnbrs.index, bnbrs.count,
                          boundary.position, boundary.volume, boundary.owner, bodies.position,
                          kernel.h, kernel.spiky_grad, out)
-            give(bodies, out, n)
+            give(bodies, out)
