@@ -1,10 +1,12 @@
 """``python -m demo.bench --bodies``: floating bodies, Flot's own integration against the pymunk
 bridge's two clocks (docs/bodies.md prints this table).
 
-The scene of tests/test_bodies.py: a 1.6 m pool 0.5 m deep at 2.5 cm spacing (hydrostatic), a
-0.5 × 0.25 m box placed at its expected draught, 3 s to settle, then 0.5 s measured: the mean
-submerged fraction, the bobbing (peak to peak of the height, in spacings), the largest tilt,
-the bottom's mean height above the floor (in spacings; for boxes that sink) and the ms per frame.
+The Archimedes scene of tests/test_bodies.py: a 1.6 m pool 0.5 m deep at 2.5 cm spacing
+(hydrostatic), a 0.8 × 0.4 m box (32 × 16 spacings; one that sinks 0.5 × 0.25 m, as in the
+tests: the wide one squeezing the water from under it rebounds, docs/bodies.md) placed at its
+expected draught, 4 s to settle, then 1 s measured: the mean submerged fraction, the bobbing (peak to peak of the
+height, in spacings), the largest tilt, the bottom's mean height above the floor (in spacings;
+for boxes that sink) and the median ms per frame.
 Three ways to move the box: Flot integrates it (``sim.add_body``); pymunk does, stepped once a
 frame with the frame's impulse (``split=1``); pymunk does, stepped with each of the water's
 substeps (the bridge's default).
@@ -18,7 +20,8 @@ import numpy as np
 from engine import Simulation
 
 S = 0.025
-HEIGHT, WIDTH = 0.25, 0.5
+def size(density):
+    return (0.8, 0.4) if density < 1000.0 else (0.5, 0.25)
 WAYS = ("flot", "pymunk, once a frame", "pymunk, each substep")
 
 
@@ -28,21 +31,23 @@ def _pool(solver):
     return sim
 
 
-def settle(solver, density, way, settle_frames=180, frames=30):
+def settle(solver, density, way, settle_frames=240, frames=60):
     """One row of the table (module docstring)."""
     sim = _pool(solver)
-    y = 0.5 + HEIGHT / 2 - HEIGHT * min(density, 900.0) / 1000.0
+    width, height = size(density)
+    y = 0.5 + height / 2 - height * min(density, 900.0) / 1000.0
     if way == "flot":
-        body = sim.add_body("box", size=(WIDTH, HEIGHT), density=density, position=(0.8, y))
+        body = sim.add_body("box", size=(width, height), density=density, position=(0.8, y))
         step = lambda: sim.step(1 / 60)      # noqa: E731
     else:
         import pymunk                        # the optional extra: only this row needs it
         from engine.pymunk_bridge import couple
         space = pymunk.Space()
         space.gravity = (0.0, -9.81)
+        space.collision_slop = 0.1 * S      # pymunk's default, 0.1 units, is 10 cm in metres
         pm = pymunk.Body()
         pm.position = (0.8, y)
-        shape = pymunk.Poly.create_box(pm, (WIDTH, HEIGHT))
+        shape = pymunk.Poly.create_box(pm, (width, height))
         shape.density, shape.friction = density, 0.5
         space.add(pm, shape)
         coupling = couple(sim, space, walls=True)
@@ -61,7 +66,7 @@ def settle(solver, density, way, settle_frames=180, frames=30):
         tilt = max(tilt, abs(math.remainder(body.angle, 2 * math.pi)))
     h = np.array(heights)
     return dict(solver=solver, density=density, way=way, fraction=float(np.mean(fractions)),
-                bob=float(np.ptp(h) / S), tilt=tilt, bottom=float((h.mean() - HEIGHT / 2) / S),
+                bob=float(np.ptp(h) / S), tilt=tilt, bottom=float((h.mean() - height / 2) / S),
                 ms=statistics.median(ms))
 
 

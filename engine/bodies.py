@@ -171,10 +171,11 @@ def _outline(shape, size, radius, points):
 
 def add_body(sim, shape, size=None, radius=None, points=None, density=None, mass=None,
              position=None, angle=0.0, velocity=None, angular_velocity=0.0, restitution=0.2,
-             friction=0.5, drag=None, inertia=None, external=False) -> Body:
+             friction=0.5, drag=None, inertia=None, external=0) -> Body:
     """Check and add one body (see ``GameAPI.add_body``); returns its handle. ``inertia``
-    (kg m²) replaces the one of the shape and mass; ``external`` hands its integration to
-    another physics engine (systems/rigid_body.py, engine/pymunk_bridge.py)."""
+    (kg m²) replaces the one of the shape and mass; ``external`` (systems.rigid_body's
+    EXTERNAL or KINEMATIC) hands its integration to another physics engine
+    (engine/pymunk_bridge.py)."""
     if sim.dim != 2:
         raise ValueError("floating bodies are 2D only so far (dim=2)")
     checks.choice("shape", shape, SHAPES)
@@ -223,7 +224,7 @@ def add_body(sim, shape, size=None, radius=None, points=None, density=None, mass
                        restitution=restitution, friction=friction, drag=drag,
                        force=np.zeros(2), torque=0.0, fluid_force=np.zeros(2), fluid_torque=0.0,
                        applied_force=np.zeros(2), applied_torque=0.0, impulse=np.zeros(2),
-                       angular_impulse=0.0, external=int(bool(external)),
+                       angular_impulse=0.0, external=int(external),
                        frame_impulse=np.zeros(2), frame_angular_impulse=0.0), verts, local)
     speed = np.hypot(bodies.velocity[:, 0], bodies.velocity[:, 1])
     bodies.max_speed = float(np.max(speed + np.abs(bodies.omega) * bodies.radius))

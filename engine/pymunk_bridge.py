@@ -7,23 +7,27 @@
     while running:
         coupling.step(1 / 60)          # the water and the pymunk space, one frame
 
+or, in a game's own esper world, ``coupling.embed()`` once and ``esper.process(1 / 60)`` each
+frame (``PymunkStep``, the one processor that steps both, in order).
+
 ``couple`` turns every shape of the space's dynamic and kinematic bodies into an external
 Flot body (engine/bodies.py): its collider read with ``Poly.get_vertices`` and
 ``Circle.radius``/``Circle.offset``, its boundary particles sampled like any body's. pymunk
-integrates those bodies, not Flot: through a frame Flot moves them at the velocity pymunk
-gave them, sums the water's push (pressure, drag, push-out) into one impulse and one angular
-impulse per shape, and hands them back with ``Body.apply_impulse_at_world_point`` (the
-angular part as a couple of two opposite impulses). pymunk keeps gravity, contacts, stacking
-and joints. Static shapes (``Circle``, ``Poly``, ``Segment``, the last as a rectangle at
-least h thick) become obstacles, so the water stands on the game's level; kinematic bodies
-push the water and take nothing back.
+integrates those bodies, not Flot: Flot sums the water's push (pressure, drag, push-out) on
+each shape into one impulse and one angular impulse and hands them back with
+``Body.apply_impulse_at_world_point`` (the angular part as a couple of two opposite
+impulses). Between pymunk's steps Flot moves a body as pymunk will (symplectic Euler with
+gravity and the water's push, no contacts), and takes pymunk's pose again at the next step.
+pymunk keeps gravity, contacts, stacking and joints. Static shapes (``Circle``, ``Poly``,
+``Segment``, the last as a rectangle at least h thick) become obstacles, so the water stands
+on the game's level; kinematic bodies push the water and take nothing back.
 
 How the clocks meet: a round reads pymunk's poses, steps the water, applies the water's
 impulses and steps the space. ``step(frame_dt)`` runs as many rounds of frame_dt/n as the
 water needs substeps (``sim.substep_length``), so pymunk steps with each substep, as Flot's own
 bodies do; ``split=1`` steps pymunk once a frame with the frame's summed impulse.
-docs/bodies.md measures both: once a frame lags the water's push by a frame and lets a DFSPH
-box spin up.
+docs/bodies.md measures both: once a frame lags the water's push by a frame, and a heavy
+DFSPH box bobs and rocks on the floor.
 
 Units: pymunk lengths are ``scale`` units per metre (pixels, say), with y up or, with
 ``y_down``, down from the domain's top; its masses are ``mass_scale`` kg per unit (per metre
@@ -32,11 +36,14 @@ of depth, as all of Flot's 2D masses). Replays do not record pymunk's state.
 import math
 from dataclasses import dataclass
 
+import esper
 import numpy as np
 import pymunk
 
 from engine import bodies as rigid
-from systems.rigid_body import RigidBodies
+from engine.world import WorldSwitch
+from systems.core import checks
+from systems.rigid_body import EXTERNAL, KINEMATIC, RigidBodies
 
 
 @dataclass
@@ -63,6 +70,7 @@ class PymunkCoupling:
         self.sim, self.space = sim, space
         self.scale, self.y_down, self.mass_scale, self.drag = float(scale), bool(y_down), float(mass_scale), drag
         self.links: list[_Link] = []
+        self._processors: list[PymunkStep] = []
         self.obstacles = 0
         if walls:
             self._add_walls()
@@ -128,7 +136,8 @@ class PymunkCoupling:
                 c, s = math.cos(angle), math.sin(angle)
                 position = origin + (c * offset[0] - s * offset[1], s * offset[0] + c * offset[1])
                 flot = rigid.add_body(self.sim, mass=mass, inertia=moment, position=position,
-                                      angle=angle, drag=self.drag, external=True, **keywords)
+                                      angle=angle, drag=self.drag,
+                                      external=EXTERNAL if dynamic else KINEMATIC, **keywords)
                 centre = flot.position - origin
                 local = np.array([c * centre[0] + s * centre[1], -s * centre[0] + c * centre[1]])
                 self.links.append(_Link(body, shape, flot, local))
@@ -249,9 +258,43 @@ class PymunkCoupling:
             self.space.step(dt)
         return split
 
+    def embed(self, priority: int = 0) -> "PymunkStep":
+        """Put the fluid into the caller's current esper world (as ``engine.embed`` does) with
+        one processor, at ``priority``, that steps the water and the pymunk space in order
+        (``step``) once per ``esper.process(frame_dt)``; returns it. ``close()`` takes both
+        out again."""
+        processor = PymunkStep(self)
+        self.sim._body.embed_in_current_world(processor, checks.integer("priority", priority))
+        self._processors.append(processor)
+        return processor
+
+    def close(self):
+        """Take the embedded processors out of the game's worlds and close the simulation."""
+        for processor in self._processors:
+            for world in esper.list_worlds():
+                with WorldSwitch(world):
+                    if processor in esper._processors:     # by instance, as engine.body does
+                        esper._processors.remove(processor)
+        self._processors = []
+        self.sim.close()
+
     def flot_bodies(self, body: pymunk.Body) -> list:
         """The Flot bodies standing for ``body``'s shapes (``sim.submerged_fraction`` reads them)."""
         return [k.flot for k in self.links if k.body is body]
+
+
+class PymunkStep(esper.Processor):
+    """A game world's processor for a coupled simulation: each ``esper.process(frame_dt)``
+    runs ``coupling.step(frame_dt)`` — the water's substeps and pymunk's steps, in order."""
+
+    def __init__(self, coupling: PymunkCoupling):
+        self.coupling = coupling
+
+    def process(self, frame_dt=None, *args, **kwargs):
+        if not isinstance(frame_dt, (int, float)) or isinstance(frame_dt, bool):
+            frame_dt = self.coupling.sim.processor.frame_dt     # esper.process() with no dt
+        if frame_dt > 0.0:                                      # 0: a paused game
+            self.coupling.step(float(frame_dt))
 
 
 def couple(sim, space, scale: float = 1.0, y_down: bool = False, mass_scale: float = 1.0,

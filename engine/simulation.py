@@ -20,6 +20,7 @@ import numpy as np
 
 from systems.core import checks
 from systems.core.components import WCSPH, Stirrer
+from systems.core.query import cell_volume_per_rest_volume
 from systems.registry import REGISTRY
 from systems.viscosity_force import attach_viscosity, viscosity_components
 from systems.xsph import XSPH
@@ -320,7 +321,17 @@ class Simulation(GameAPI):
     velocities = property(lambda self: self._body.rows("velocity"), doc="(N, dim) m/s, a copy.")
     densities = property(lambda self: self._body.rows("density"), doc="(N,) kg/m³, a copy.")
     pressures = property(lambda self: self._body.rows("pressure"), doc="(N,) Pa, a copy.")
-    masses = property(lambda self: self._body.rows("mass"), doc="(N,) kg, a copy.")
+    masses = property(lambda self: self._body.rows("mass"),
+                      doc="(N,) the SPH masses m = ρ0/ΣW (kg), a copy: what the density sums weigh.")
+
+    @property
+    def water_masses(self) -> np.ndarray:
+        """(N,) kg of water each particle stands for, ρ0 spacing^dim (its material's ρ0), a
+        copy: ``masses`` times the rest lattice's spacing^dim ΣW (1.27 in 2D at h = 2
+        spacings). Floating bodies meet the water in these (systems/body_coupling.py), so the
+        momentum of water and bodies is Σ water_masses v + Σ body momenta."""
+        k = self._body.kernel
+        return self.masses * cell_volume_per_rest_volume(k.spacing, k.h, k.dim, k.density_code)
     ids = property(lambda self: self._body.rows("ids"), doc="(N,) stable particle ids, a copy.")
     domain = property(lambda self: (self._body.domain.lo.copy(), self._body.domain.hi.copy()),
                       doc="(lo, hi) corners of the box (m), copies.")

@@ -54,7 +54,7 @@ def bodies_rule(c, cls, node, path):
     for name in cls.ROWS:
         shape = (k,) + ((2,) if name in PAIRS else (7,) if name == "params" else ())
         c.finite(c.array(node, name, path, ("int64",) if name in INTS else F64, shape), f"{path}.{name}")
-    for name, lo, hi in (("kind", 0, 2), ("external", 0, 1), ("mass", 1e-300, math.inf),
+    for name, lo, hi in (("kind", 0, 2), ("external", 0, 2), ("mass", 1e-300, math.inf),
                          ("inertia", 1e-300, math.inf), ("radius", 1e-300, math.inf)):
         c.within(c.array(node, name, path, ("int64",) if name in INTS else F64, (k,)), f"{path}.{name}", lo, hi)
     for first, last, rows in (("first", "last", "vertices"), ("local_first", "local_last", "local")):

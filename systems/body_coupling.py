@@ -31,11 +31,12 @@ import numpy as np
 
 from systems.core.components import (Acceleration, BoundaryNeighbours, BoundaryParticles, Density,
                                      Fluid, Kernel, Mass, Material, Position, Velocity)
+from systems.core.query import cell_volume_per_rest_volume
 from systems.core.kernels import COINCIDENT, FASTMATH, separation, spiky_grad_factor, viscosity_laplacian
 from systems.core.stages import CONSTRAINTS, FORCES
 from systems.dfsph import DFSPH
 from systems.obstacle import shape_distance
-from systems.rigid_body import BODY_OWNER, RigidBodies
+from systems.rigid_body import BODY_OWNER, EXTERNAL, KINEMATIC, RigidBodies
 
 COUPLED = (Fluid, RigidBodies, Position, Velocity, Mass, Density, Kernel, Material,
             BoundaryParticles, BoundaryNeighbours)
@@ -46,10 +47,21 @@ def per_body(bodies):
     return np.zeros((bodies.count, 3))
 
 
-def give(bodies, total):
-    """Add the rows ``total`` (bodies, 3) to each body's force and torque."""
-    bodies.force += total[:, :2]
-    bodies.torque += total[:, 2]
+def water_mass_scale(kernel) -> float:
+    """ρ0 spacing^dim / m: the water one particle stands for over its SPH mass m = ρ0/ΣW
+    (systems/core/lattice.py; 1.27 in 2D at h = 2 spacings). The SPH sums only ever see m
+    times a kernel, so m may be in any unit; a body is not in those sums, and meets the water
+    in kg: a particle pushes it with the momentum of the water it stands for. (With m itself
+    a body of density 500 floated 0.62 submerged: the water it displaced weighed 0.79 ρ0.)"""
+    return cell_volume_per_rest_volume(kernel.spacing, kernel.h, kernel.dim, kernel.density_code)
+
+
+def give(bodies, total, kernel):
+    """Add the rows ``total`` (bodies, 3; in the SPH mass's units) to each body's force and
+    torque, in kg (``water_mass_scale``)."""
+    scale = water_mass_scale(kernel)
+    bodies.force += scale * total[:, :2]
+    bodies.torque += scale * total[:, 2]
 
 
 class BodyDrag(esper.Processor):
@@ -76,16 +88,16 @@ class BodyDrag(esper.Processor):
                 reaction(pos.data, n, coef, bnbrs.index, bnbrs.count, boundary.position,
                          boundary.volume, boundary.owner, bodies.position, kernel.h,
                          kernel.spiky_grad, out)
-            give(bodies, out)
+            give(bodies, out, kernel)
 
 
 class BodyPushOut(esper.Processor):
     name = "body_push_out"
     stage = CONSTRAINTS
-    requires = (Fluid, RigidBodies, Position, Velocity, Mass)
+    requires = (Fluid, RigidBodies, Position, Velocity, Mass, Kernel)
 
     def process(self, dt):
-        for _, (fluid, bodies, pos, vel, mass) in esper.get_components(*self.requires):
+        for _, (fluid, bodies, pos, vel, mass, kernel) in esper.get_components(*self.requires):
             n = fluid.count
             if bodies.count == 0 or n == 0 or dt <= 0.0:
                 continue
@@ -95,13 +107,15 @@ class BodyPushOut(esper.Processor):
             push_out(pos.data, vel.data, mass.data, n, near, dt, bodies.position, bodies.angle,
                      bodies.velocity, bodies.omega, bodies.radius, bodies.kind, bodies.params,
                      bodies.first, bodies.last, bodies.vertices, total)
+            total *= water_mass_scale(kernel)
             # the momentum the particles lost goes to the body at once (it has moved already);
-            # an external body's engine gets it with the frame's impulse
-            own = bodies.external == 0
-            bodies.velocity[own] += total[own, :2] / bodies.mass[own, None]
-            bodies.omega[own] += total[own, 2] / bodies.inertia[own]
-            bodies.frame_impulse[~own] += total[~own, :2]
-            bodies.frame_angular_impulse[~own] += total[~own, 2]
+            # an external body's engine gets it with the frame's impulse too
+            moves = bodies.external != KINEMATIC
+            bodies.velocity[moves] += total[moves, :2] / bodies.mass[moves, None]
+            bodies.omega[moves] += total[moves, 2] / bodies.inertia[moves]
+            external = bodies.external == EXTERNAL
+            bodies.frame_impulse[external] += total[external, :2]
+            bodies.frame_angular_impulse[external] += total[external, 2]
 
 
 @numba.njit(fastmath=FASTMATH, cache=True)

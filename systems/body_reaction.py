@@ -43,4 +43,4 @@ class BodyReaction(esper.Processor):
                 reaction(x, n, coef.astype(np.float64), bnbrs.index, bnbrs.count,
                          boundary.position, boundary.volume, boundary.owner, bodies.position,
                          kernel.h, kernel.spiky_grad, out)
-            give(bodies, out)
+            give(bodies, out, kernel)

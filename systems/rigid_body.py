@@ -35,6 +35,7 @@ from systems.obstacle import CIRCLE
 CONTACT_ITERATIONS = 8
 BOUNCE_SPEED = 0.5       # m/s: slower impacts do not bounce (a resting box does not jitter)
 BODY_OWNER = -2          # owner code of body 0; body k is BODY_OWNER − k
+EXTERNAL, KINEMATIC = 1, 2   # RigidBodies.external
 
 
 @dataclass(eq=False)
@@ -70,9 +71,10 @@ class RigidBodies:
     applied_torque: np.ndarray = field(default_factory=lambda: np.zeros(0))
     impulse: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     angular_impulse: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    # 1: another physics engine integrates the body (engine/pymunk_bridge.py). Flot then moves
-    # it at its velocity through the frame and sums what the water gives it into
-    # frame_impulse / frame_angular_impulse (N s, N m s about the pose) for that engine to take
+    # 1 (EXTERNAL): another physics engine integrates the body (engine/pymunk_bridge.py); Flot
+    # sums what the water gives it into frame_impulse / frame_angular_impulse (N s, N m s about
+    # the pose) for that engine to take. 2 (KINEMATIC): that engine moves it on a script; Flot
+    # moves it at its velocity and gives it nothing
     external: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     frame_impulse: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     frame_angular_impulse: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -209,18 +211,22 @@ def integrate(x, angle, v, omega, mass, inertia, force, torque, applied, applied
               impulse, angular_impulse, external, frame_impulse, frame_angular_impulse, gravity,
               dt):
     """v += dt (F/m + g) + J/m, ω += dt τ/I + L/I, then x += dt v, θ += dt ω; the impulses are
-    spent. An external body keeps v and ω (its own engine integrates it): the water's
-    dt F and dt τ go to its frame impulse, and it drifts at its velocity."""
+    spent. An external body's engine integrates it (engine/pymunk_bridge.py): the water's
+    dt F and dt τ also go to its frame impulse, for that engine, and the step here is only
+    where the body goes until the engine's pose replaces it — the same step the engine
+    takes with that impulse, so the boundary is where the engine will put the body."""
     for k in range(len(mass)):
-        if external[k]:
+        if external[k] == KINEMATIC:          # moved by its engine at its velocity, no more
             for d in range(2):
-                frame_impulse[k, d] += dt * force[k, d] + impulse[k, d]
                 impulse[k, d] = 0.0
                 x[k, d] += dt * v[k, d]
-            frame_angular_impulse[k] += dt * torque[k] + angular_impulse[k]
             angular_impulse[k] = 0.0
             angle[k] += dt * omega[k]
             continue
+        if external[k]:
+            for d in range(2):
+                frame_impulse[k, d] += dt * force[k, d] + impulse[k, d]
+            frame_angular_impulse[k] += dt * torque[k] + angular_impulse[k]
         for d in range(2):
             v[k, d] += dt * ((force[k, d] + applied[k, d]) / mass[k] + gravity[d]) + impulse[k, d] / mass[k]
             impulse[k, d] = 0.0

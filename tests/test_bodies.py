@@ -1,6 +1,7 @@
 """Floating bodies (docs/bodies.md): the API and its checks, two-way coupling (momentum, drag,
 displacement), contacts, no tunnelling, snapshots, embedding and determinism. Coarse: 2.5 cm
 spacing, bodies 8–20 spacings across."""
+import math
 import os
 import subprocess
 import sys
@@ -112,14 +113,14 @@ def test_a_scene_without_bodies_runs_none_of_their_systems():
 
 
 # --- floating, sinking, resting -------------------------------------------------------------
-def settle(solver, density, frames=180):
+def settle(solver, density, frames=180, measured=30, size=(0.5, 0.25)):
     sim = pool(solver)
-    height = 0.25
+    height = size[1]
     y = 0.5 + height / 2 - height * min(density, 900.0) / 1000.0
-    body = sim.add_body("box", size=(0.5, height), density=density, position=(0.8, y))
+    body = sim.add_body("box", size=size, density=density, position=(0.8, y))
     run(sim, frames)
     fractions, heights = [], []
-    for _ in range(30):
+    for _ in range(measured):
         sim.step(1 / 60)
         fractions.append(sim.submerged_fraction(body))
         heights.append(body.position[1])
@@ -140,25 +141,34 @@ FILM = pytest.mark.xfail(strict=True, reason="DFSPH leaves a fluid film of about
 
 @pytest.mark.parametrize("solver", [pytest.param("dfsph", marks=FILM), "pbf"])
 def test_a_dense_box_sinks_and_rests_on_the_floor_without_jitter(solver):
-    sim, body, fraction, heights = settle(solver, 2000.0, frames=240)
+    sim, body, fraction, heights = settle(solver, 2000.0, frames=360)
     assert fraction > 0.97
     bottom = heights - 0.125
-    # on the floor, not through it (measured: on a last film of a quarter spacing)
-    assert np.all(bottom > -1e-6) and np.all(bottom < 0.3 * S)
+    # on the floor, not through it (measured: on a last film of a third of a spacing)
+    assert np.all(bottom > -1e-6) and np.all(bottom < 0.5 * S)
+    # still settling onto it at 4 s (1.5 mm in half a second), at rest by 6 s: 0.02 spacing
     assert np.ptp(heights) < 0.05 * S and abs(body.velocity[1]) < 0.01
 
 
-DEEP = pytest.mark.xfail(strict=True, reason="bodies float about a quarter too deep at density "
-                         "500 (both solvers): docs/bodies.md")
-
-
-@pytest.mark.parametrize("solver, density", [("pbf", 250.0),
-                                             pytest.param("pbf", 500.0, marks=DEEP),
-                                             ("dfsph", 250.0),
-                                             pytest.param("dfsph", 500.0, marks=DEEP)])
+@pytest.mark.parametrize("solver, density", [("pbf", 250.0), ("pbf", 500.0), ("dfsph", 250.0),
+                                             ("dfsph", 500.0), ("wcsph", 500.0)])
 def test_archimedes_a_box_floats_with_its_density_ratio_submerged(solver, density):
-    _, _, fraction, _ = settle(solver, density)
+    # a hydrostatic pool, 4 s to settle, the mean over the next second; the box 32 × 16
+    # spacings, so that even at 250 it draws 4 spacings (the 20 × 10 box of the other tests
+    # draws 2.5 there and floats at 0.20: its free-surface layer is not resolved; at 1.25 cm
+    # spacing it floats at 0.247). Measured: PBF 0.244 and 0.482, DFSPH 0.249 and 0.503,
+    # WCSPH 0.256 and 0.509 (only 500 here: 20 s a case).
+    _, _, fraction, _ = settle(solver, density, frames=240, measured=60, size=(0.8, 0.4))
     assert fraction == pytest.approx(density / 1000.0, abs=0.03)
+
+
+@pytest.mark.parametrize("solver", ["pbf", "dfsph"])
+def test_a_plank_put_in_on_its_end_settles_lying_flat(solver):
+    sim = pool(solver)
+    plank = sim.add_body("box", size=(0.8, 0.2), density=500.0, position=(0.8, 0.5), angle=1.4)
+    run(sim, 240)                # measured: flat within a second, then |tilt| ≤ 0.03 rad
+    assert abs(math.remainder(plank.angle, math.pi)) < 0.06
+    assert 0.4 < sim.submerged_fraction(plank) < 0.65
 
 
 def test_submerged_fraction_is_zero_in_the_air_and_one_deep_down():
@@ -171,7 +181,7 @@ def test_submerged_fraction_is_zero_in_the_air_and_one_deep_down():
 
 # --- two-way ----------------------------------------------------------------------------------
 def momentum(sim):
-    p = (sim.masses[:, None] * sim.velocities).sum(axis=0)
+    p = (sim.water_masses[:, None] * sim.velocities).sum(axis=0)
     for b in sim.bodies:
         p = p + b.mass * b.velocity
     return p
@@ -217,9 +227,10 @@ def test_a_heavy_box_raises_the_water_by_its_submerged_volume():
     before = np.mean(sim.surface_height(probes))
     box = sim.add_body("box", size=(0.3, 0.2), density=2000.0, position=(0.6, 0.515))
     assert sim.submerged_fraction(box) == 0.0                    # dropped from the air
-    run(sim, 150)
+    run(sim, 240)
     levels, fractions = [], []
-    for _ in range(60):                       # the slosh of its fall, averaged out
+    for _ in range(120):                      # the slosh of its fall, averaged out (measured:
+        # 0.979 of the expected rise; 0.94 when measured a second earlier, for one second)
         sim.step(1 / 60)
         levels.append(np.mean(sim.surface_height(probes)))
         fractions.append(sim.submerged_fraction(box))

@@ -28,6 +28,7 @@ def pool(solver="pbf", depth=0.5, **kw):
 def space_for(y_down, gravity=9.81):
     space = pymunk.Space()
     scale = PIXELS if y_down else 1.0
+    space.collision_slop = 0.1 * S * scale        # its default 0.1 units is 10 cm in metres
     space.gravity = (0.0, gravity * scale) if y_down else (0.0, -gravity)
     return space, scale
 
@@ -94,41 +95,34 @@ def test_the_water_s_impulse_and_angular_impulse_reach_pymunk_exactly(y_down):
     assert np.all(rows.frame_impulse == 0.0) and np.all(rows.frame_angular_impulse == 0.0)
 
 
-def settle(density, y_down=False, frames=180):
+def settle(density, y_down=False, frames=240, measured=60, size=(0.8, 0.4)):
+    """tests/test_bodies.py's Archimedes protocol, the box moved by pymunk."""
     sim = pool()
     space, scale = space_for(y_down)
-    height = 0.25
+    height = size[1]
     y = 0.5 + height / 2 - height * min(density, 900.0) / 1000.0
-    body = box(space, scale, y_down, (0.5, height), density, (0.8, y))
+    body = box(space, scale, y_down, size, density, (0.8, y))
     coupling = couple(sim, space, scale=scale, y_down=y_down, walls=True)
     flot = coupling.flot_bodies(body)[0]
     for _ in range(frames):
         coupling.step(1 / 60)
     fractions, heights = [], []
-    for _ in range(30):
+    for _ in range(measured):
         coupling.step(1 / 60)
         fractions.append(sim.submerged_fraction(flot))
         heights.append(flot.position[1])
     return sim, flot, np.mean(fractions), np.array(heights)
 
 
-@pytest.mark.parametrize("y_down", [False, True])
-def test_a_light_pymunk_box_floats_with_its_density_ratio_submerged(y_down):
-    _, flot, fraction, heights = settle(250.0, y_down)
-    assert fraction == pytest.approx(0.25, abs=0.03)
-    # measured: 0.21 spacing of slow bobbing (Flot's own integration: 0.20)
+@pytest.mark.parametrize("density, y_down", [(250.0, False), (250.0, True), (500.0, True)])
+def test_archimedes_through_pymunk_a_box_floats_with_its_density_ratio_submerged(density, y_down):
+    _, flot, fraction, heights = settle(density, y_down)
+    assert fraction == pytest.approx(density / 1000.0, abs=0.03)
     assert abs(flot.angle) < 0.05 and np.ptp(heights) < 0.3 * S
 
 
-@pytest.mark.xfail(strict=True, reason="bodies float about a quarter too deep at density 500, "
-                   "through the bridge as without it: docs/bodies.md")
-def test_a_half_density_pymunk_box_floats_half_submerged():
-    _, _, fraction, _ = settle(500.0)
-    assert fraction == pytest.approx(0.5, abs=0.03)
-
-
 def test_a_dense_pymunk_box_sinks_and_rests_on_pymunk_s_floor():
-    _, flot, fraction, heights = settle(2000.0, y_down=True, frames=240)
+    _, flot, fraction, heights = settle(2000.0, y_down=True, measured=30, size=(0.5, 0.25))
     assert fraction > 0.97
     bottom = heights - 0.125
     assert np.all(bottom > -0.01) and np.all(bottom < 0.5 * S)   # pymunk's contact slop
@@ -264,3 +258,28 @@ def test_bad_couplings_are_refused():
         coupling.flot_bodies(body)[0].apply_impulse((1.0, 0.0))
     with pytest.raises(ValueError, match="split"):
         coupling.step(1 / 60, split=0)
+
+
+def test_embedded_in_a_game_world_one_processor_steps_water_and_pymunk_as_step_does(game_world):
+    import esper
+
+    def build():
+        sim = pool()
+        space, _ = space_for(False)
+        body = box(space, 1.0, False, (0.4, 0.2), 500.0, (0.8, 0.5))
+        return sim, space, body, couple(sim, space, walls=True)
+
+    sim_a, _, body_a, coupling_a = build()
+    for _ in range(20):
+        coupling_a.step(1 / 60)
+    sim_b, _, body_b, coupling_b = build()
+    coupling_b.embed(priority=1)
+    for _ in range(20):
+        esper.process(1 / 60)
+    assert np.array_equal(sim_a.positions, sim_b.positions)
+    assert body_a.position == body_b.position and body_a.angle == body_b.angle
+    esper.process(0.0)                                     # paused: nothing moves
+    assert np.array_equal(sim_a.positions, sim_b.positions)
+    coupling_b.close()
+    esper.process(1 / 60)                                  # gone from the game's world
+    assert body_b.position == body_a.position
