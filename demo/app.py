@@ -4,12 +4,12 @@
     python -m demo --headless --scene dam_break --frames 120 --screenshot out.png
     python -m demo --record-inputs run.npz      # play, quit; then: python -m demo --replay run.npz
 
-Controls: left-drag pushes the water along the drag, right-drag attracts it, the wheel changes
-the stirrer's radius; number keys switch scenes, Tab the same scene in the other dimension
-(where it has one), V the view of a 3D scene (3D or side), space pauses, R resets, H toggles
-the HUD, Esc quits. In the 3D view (demo/view3d.py) the mouse moves an orbit camera and Shift
-turns it into the stirrer. The stirrer is an ECS entity (systems.core.components.Stirrer,
-systems/stir.py) that exists only while a mouse button is down.
+Controls: left-drag pushes the water along the drag or throws a floating body (demo/grab.py),
+right-drag attracts it, the wheel changes the stirrer's radius; number keys switch scenes, Tab
+the same scene in the other dimension (where it has one), V the view of a 3D scene (3D or
+side), space pauses, R resets, H toggles the HUD, Esc quits. In the 3D view (demo/view3d.py)
+the mouse moves an orbit camera and Shift turns it into the stirrer. The stirrer is an ECS
+entity (systems.core.components.Stirrer, systems/stir.py) that exists while a button is down.
 """
 import time
 
@@ -19,17 +19,17 @@ import pygame
 from engine import Simulation, scenes
 from engine.bodies import world_outline
 from engine.replay import InputLog, Player
+from systems.obstacle import BOX, CIRCLE, Obstacles
 from systems.stir_sweep import StirPath  # noqa: F401  (the --stir path; demo.app.StirPath)
 
+from .grab import Grab
 from .render import HONEY, Camera, MetaballRenderer
 from .view3d import View3D
 
 FRAME_DT = 1.0 / 60.0
-BACKGROUND = (18, 20, 26)
-WALLS = (92, 98, 112)
+BACKGROUND, WALLS, HUD_TEXT = (18, 20, 26), (92, 98, 112), (205, 212, 224)
 BODY, BODY_EDGE = (176, 126, 74), (84, 56, 30)
 HUD_HEIGHT = 44
-HUD_TEXT = (205, 212, 224)
 
 # (label, scene name, overrides): what the number keys load. Sized to play at 60 fps on a
 # 2-core machine; override with --particles or --spacing. The dam breaks use the game preset
@@ -126,6 +126,7 @@ class DemoApp:
         self.running = True
         self.stir_radius = 0.25
         self.stir_mode = None          # "push" | "attract" while a button is held
+        self.grab = Grab()             # a floating body held by the left button
         self.stir_at = self.stir_last = None
         self.frame_ms = []
         self.player = None
@@ -157,6 +158,7 @@ class DemoApp:
         self.label = label
         self.stir_radius = 6 * self.sim.h
         self.stir_mode = None
+        self.grab.release()
         self.set_view(self.view_choice)
 
     def finish_recording(self):
@@ -205,12 +207,16 @@ class DemoApp:
         elif self.player is not None:
             pass                            # a replay takes no stirring
         elif event.type == pygame.MOUSEBUTTONDOWN and event.button in (1, 3):
-            self.stir_mode = "push" if event.button == 1 else "attract"
-            self.stir_at = self.stir_last = self.camera.to_world(*event.pos)
-        elif event.type == pygame.MOUSEMOTION and self.stir_mode:
+            at = self.camera.to_world(*event.pos)
+            if event.button == 3 or not self.grab.start(self.sim, at):   # a body, or the water
+                self.stir_mode = "push" if event.button == 1 else "attract"
+                self.stir_at = self.stir_last = at
+        elif event.type == pygame.MOUSEMOTION and (self.stir_mode or self.grab.active):
             self.stir_at = self.camera.to_world(*event.pos)
+            self.grab.move(self.stir_at)
         elif event.type == pygame.MOUSEBUTTONUP and event.button in (1, 3):
             self.stir_mode = None
+            self.grab.release()              # a thrown body flies on with its velocity
             self.sim.stop_stirring()
         elif event.type == pygame.MOUSEWHEEL:
             self.stir_radius = min(max(self.stir_radius * 1.15 ** event.y, 2 * self.sim.h), 2.0)
@@ -248,6 +254,7 @@ class DemoApp:
             self.running = self.player.frame() and self.running
             return
         self.apply_stir()
+        self.grab.apply(FRAME_DT)
         self.sim.step(FRAME_DT)
 
     def draw(self):
@@ -283,7 +290,6 @@ class DemoApp:
 
     def draw_obstacles(self):
         """Obstacles (systems/obstacle.py) as solid shapes, seen from the side in 3D."""
-        from systems.obstacle import BOX, CIRCLE, Obstacles
         obstacles = self.sim.components_of(Obstacles)
         if obstacles is None:
             return

@@ -44,6 +44,24 @@ def test_a_left_drag_pushes_water_along_the_drag_and_the_stirrer_leaves_with_the
     assert app.sim.stirrer is None and "stir" not in app.sim.timings
 
 
+def test_a_left_drag_on_a_body_grabs_it_and_releasing_throws_it():
+    app = DemoApp(demo_scene("crates"), size=(640, 360))
+    app.run(frames=60)                                    # the crates land
+    ball = app.sim.bodies[2]                              # the circle
+    start = ball.position
+    throw = np.array([-0.35, 0.3])                        # up and left, into the air
+    post_drag(app, start, start + throw, steps=10)        # 0.46 m in 1/6 s
+    assert app.grab.active and app.sim.stirrer is None    # held, the water not stirred
+    held = ball.position
+    assert np.linalg.norm(held - (start + throw)) < 0.1
+    pygame.event.post(pygame.event.Event(pygame.MOUSEBUTTONUP, pos=(0, 0), button=1))
+    app.frame()
+    assert not app.grab.active
+    assert ball.velocity @ throw / np.linalg.norm(throw) > 1.0     # it flies on, thrown
+    app.frame()
+    assert ball.position[0] < held[0]
+
+
 def test_keys_pause_reset_and_switch_scenes():
     app = DemoApp(0, size=(320, 240))
     app.frame()
