@@ -49,6 +49,16 @@ def box(space, scale, y_down, size, density, at, angle=0.0):
     return body
 
 
+def ball(space, radius, density, at):
+    """A dynamic pymunk circle of ``density`` (kg per m², y up, metres) at ``at``."""
+    body = pymunk.Body()
+    body.position = at
+    shape = pymunk.Circle(body, radius)
+    shape.density = density
+    space.add(body, shape)
+    return body
+
+
 @pytest.mark.parametrize("y_down", [False, True])
 def test_poses_and_boundary_particles_follow_pymunk_in_either_orientation(y_down):
     sim = pool(depth=0.0, gravity=(0.0, 0.0))
@@ -132,28 +142,20 @@ def test_a_dense_pymunk_box_sinks_and_rests_on_pymunk_s_floor():
 def test_a_ball_thrown_in_slows_down_and_the_water_moves():
     sim = pool()
     space, scale = space_for(False)
-    ball = pymunk.Body()
-    ball.position = (0.5, 0.6)
-    circle = pymunk.Circle(ball, 0.08)
-    circle.density = 800.0
-    space.add(ball, circle)
+    thrown = ball(space, 0.08, 800.0, (0.5, 0.6))
     coupling = couple(sim, space, walls=True)
-    ball.velocity = (3.0, -3.0)
+    thrown.velocity = (3.0, -3.0)
     momentum0 = np.abs(sim.velocities).sum()
     for _ in range(12):
         coupling.step(1 / 60)
-    falling = pymunk.Space()                         # the same ball, thrown in air
-    free = pymunk.Body()
-    free.position, free.velocity = (0.5, 0.6), (3.0, -3.0)
-    falling.gravity = space.gravity
-    shape = pymunk.Circle(free, 0.08)
-    shape.density = 800.0
-    falling.add(free, shape)
+    falling, _ = space_for(False)                    # the same ball, thrown in air
+    free = ball(falling, 0.08, 800.0, (0.5, 0.6))
+    free.velocity = (3.0, -3.0)
     for _ in range(12):
         falling.step(1 / 60)
-    assert ball.velocity.length < 0.8 * free.velocity.length
+    assert thrown.velocity.length < 0.8 * free.velocity.length
     assert np.abs(sim.velocities).sum() > momentum0 + 10.0
-    flot = coupling.flot_bodies(ball)[0]
+    flot = coupling.flot_bodies(thrown)[0]
     inside = np.hypot(*(sim.positions - flot.position).T) < 0.08
     assert not inside.any()
 
@@ -212,11 +214,7 @@ BAD = [
 def test_bad_pymunk_bodies_are_refused_naming_the_problem_and_change_nothing(case, make, word):
     sim = pool()
     space, _ = space_for(False)
-    good = pymunk.Body()
-    good.position = (0.4, 0.6)
-    good_shape = pymunk.Circle(good, 0.1)
-    good_shape.density = 500.0
-    space.add(good, good_shape)
+    ball(space, 0.1, 500.0, (0.4, 0.6))
     coupling = couple(sim, space)
     before = (sim.count, sim.positions, len(sim.bodies))
     body = make(space)
