@@ -118,6 +118,14 @@ class BodyPushOut(esper.Processor):
             bodies.frame_angular_impulse[external] += total[external, 2]
 
 
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def add_push(out, k, rx, ry, fx, fy):
+    """Body k's row += the force (fx, fy) at r = (rx, ry) from its centre, and its torque."""
+    out[k, 0] += fx
+    out[k, 1] += fy
+    out[k, 2] += rx * fy - ry * fx
+
+
 @numba.njit(fastmath=FASTMATH, cache=True)
 def reaction(x, n, coef, b_index, b_count, b_pos, b_volume, b_owner, body_x, h, c_grad, out):
     """out[k] += Σᵢ coefᵢ Σ_{b of body k} V_b ∇W(xᵢ − x_b) and its torque about body k's
@@ -136,9 +144,7 @@ def reaction(x, n, coef, b_index, b_count, b_pos, b_volume, b_owner, body_x, h, 
             g = ci * b_volume[b] * spiky_grad_factor(max(math.sqrt(r2), r_min), h, c_grad)
             fx = g * dx
             fy = g * dy
-            out[k, 0] += fx
-            out[k, 1] += fy
-            out[k, 2] += (b_pos[b, 0] - body_x[k, 0]) * fy - (b_pos[b, 1] - body_x[k, 1]) * fx
+            add_push(out, k, b_pos[b, 0] - body_x[k, 0], b_pos[b, 1] - body_x[k, 1], fx, fy)
 
 
 @numba.njit(fastmath=FASTMATH, cache=True)
@@ -162,9 +168,7 @@ def drag(pos, vel, mass, rho, n, b_index, b_count, b_pos, b_volume, b_owner, bod
             acc[i, 1] += ay
             fx = -mass[i] * ax
             fy = -mass[i] * ay
-            out[k, 0] += fx
-            out[k, 1] += fy
-            out[k, 2] += rx * fy - ry * fx
+            add_push(out, k, rx, ry, fx, fy)
 
 
 @numba.njit(inline="always", cache=True)
@@ -249,6 +253,4 @@ def push_out(pos, vel, mass, n, near, dt, body_x, angle, body_v, body_w, radius,
                 vel[i, 1] += dvy
                 fx = -mass[i] * dvx
                 fy = -mass[i] * dvy
-                out[k, 0] += fx
-                out[k, 1] += fy
-                out[k, 2] += ex * fy - ey * fx
+                add_push(out, k, ex, ey, fx, fy)
