@@ -191,7 +191,7 @@ def pair_divergence(pos, vel, i, j, h, c_grad):
 def add_wall_divergence(pos, vel, i, b_pos, b_volume, b_index, b_count, h, c_grad, density,
                         div, b_vel, moving):
     """div + Σ_b density·V_b (vᵢ − v_b)·∇Wᵢ_b (1.0 sums V_b (vᵢ − v_b)·∇W alone); v_b = 0
-    unless ``moving`` (then ``b_vel`` holds it: floating bodies, 2D)."""
+    unless ``moving`` (then ``b_vel`` holds it: floating bodies)."""
     for k in range(b_count[i]):
         b = b_index[i, k]
         gx, gy, gz = spiky_gradient(pos, i, b_pos, b, h, c_grad)
@@ -202,7 +202,10 @@ def add_wall_divergence(pos, vel, i, b_pos, b_volume, b_index, b_count, h, c_gra
             vy -= b_vel[b, 1]
         dv = vx * gx + vy * gy
         if pos.shape[1] == 3:
-            dv += vel[i, 2] * gz
+            vz = vel[i, 2]
+            if moving:
+                vz -= b_vel[b, 2]
+            dv += vz * gz
         div += density * b_volume[b] * dv
     return div
 
@@ -379,7 +382,7 @@ def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_gr
 
     ``phases`` (phase per particle, rest density per material) switches to the kernels of a
     body of several materials; ``max_rate`` is then read per unit of ``rest_density`` and
-    applied to each particle's own ρ0. ``boundary_velocity`` (M, 2): the boundary particles'
+    applied to each particle's own ρ0. ``boundary_velocity`` (M, dim): the boundary particles'
     velocities where they move (None: at rest)."""
     moving = boundary_velocity is not None
     b_vel = boundary_velocity if moving else b_pos[:0]
