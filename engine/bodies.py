@@ -6,7 +6,7 @@ A body is checked whole before anything changes, so a refused one leaves the sim
 it was. Mass and inertia come from ``density`` (kg/m³, per unit depth in 2D) or are given.
 Its boundary particles are sampled as obstacles' are (systems.obstacle.rest_sites): the
 fluid's rest-lattice sites inside it, to depth h, with the lattice's Akinci volume; the fluid
-inside it is removed.
+inside it is removed. 3D bodies (spheres and boxes) are engine/bodies_3d.py's.
 """
 import math
 
@@ -15,7 +15,9 @@ import numpy as np
 from systems.core import checks
 from systems.core.components import BoundaryParticles, CellGrid
 from systems.obstacle import BOX, CIRCLE, POLYGON, Obstacles, inside, rest_sites
-from systems.rigid_body import RigidBodies, place
+from systems.rigid_body import RigidBodies, max_speed, place
+
+from . import bodies_3d
 
 SHAPES = {"circle": CIRCLE, "box": BOX, "polygon": POLYGON}
 CIRCLE_SIDES = 64        # a circle's outline, for its submerged share
@@ -44,10 +46,12 @@ class Body:
         return value.copy() if isinstance(value, np.ndarray) else float(value)
 
     position = property(lambda self: self._get("position"), doc="Centre of mass (m), a copy.")
-    angle = property(lambda self: self._get("angle"), doc="Rotation (rad, counter-clockwise).")
+    angle = property(lambda self: self._get("angle"),
+                     doc="Rotation: rad, counter-clockwise (2D); a unit quaternion (w, x, y, z) (3D).")
     mass = property(lambda self: self._get("mass"), doc="kg (per metre of depth in 2D).")
-    inertia = property(lambda self: self._get("inertia"), doc="Moment of inertia (kg m²).")
-    volume = property(lambda self: self._get("volume"), doc="Area (m²) in 2D.")
+    inertia = property(lambda self: self._get("inertia"),
+                       doc="Moment of inertia (kg m²); in 3D the principal moments, body frame.")
+    volume = property(lambda self: self._get("volume"), doc="m³ (area, m², in 2D).")
     force = property(lambda self: self._get("fluid_force"),
                      doc="The water's force on the body in the last substep (N).")
     torque = property(lambda self: self._get("fluid_torque"),
@@ -63,8 +67,8 @@ class Body:
         self._sim.drive_body(self, "velocity", value)
 
     @property
-    def angular_velocity(self) -> float:
-        """rad/s, counter-clockwise; assign to set it."""
+    def angular_velocity(self):
+        """rad/s, counter-clockwise (2D); a vector (3D); assign to set it."""
         return self._get("omega")
 
     @angular_velocity.setter
@@ -83,26 +87,29 @@ class Body:
 
     # what Simulation.drive_body does (through it, a recording holds every push: engine/replay.py)
     def _moment(self, bodies, k, vector, point):
+        dim = bodies.dim
         if point is None:
-            return 0.0
-        r = checks.vector("point", point, 2) - bodies.position[k]
-        return float(r[0] * vector[1] - r[1] * vector[0])
+            return 0.0 if dim == 2 else np.zeros(3)
+        r = checks.vector("point", point, dim) - bodies.position[k]
+        return float(r[0] * vector[1] - r[1] * vector[0]) if dim == 2 else np.cross(r, vector)
 
     def _drive(self, action, value, point):
         bodies, k = self._rows()
         if bodies.external[k]:
             raise ValueError(f"{self!r} is integrated by another physics engine (pymunk): "
                              f"push its own body instead")
+        dim = bodies.dim
         if action == "velocity":
-            bodies.velocity[k] = checks.vector("velocity", value, 2)
+            bodies.velocity[k] = checks.vector("velocity", value, dim)
         elif action == "angular_velocity":
-            bodies.omega[k] = checks.number("angular_velocity", value)
+            bodies.omega[k] = (checks.number("angular_velocity", value) if dim == 2
+                               else checks.vector("angular_velocity", value, 3))
         elif action == "apply_force":
-            f = checks.vector("force", value, 2)
+            f = checks.vector("force", value, dim)
             bodies.applied_torque[k] += self._moment(bodies, k, f, point)
             bodies.applied_force[k] += f
         elif action == "apply_impulse":
-            j = checks.vector("impulse", value, 2)
+            j = checks.vector("impulse", value, dim)
             bodies.angular_impulse[k] += self._moment(bodies, k, j, point)
             bodies.impulse[k] += j
         else:
@@ -170,14 +177,27 @@ def _outline(shape, size, radius, points):
 
 
 def add_body(sim, shape, size=None, radius=None, points=None, density=None, mass=None,
-             position=None, angle=0.0, velocity=None, angular_velocity=0.0, restitution=0.2,
-             friction=0.5, drag=None, inertia=None, external=0) -> Body:
+             position=None, angle=0.0, velocity=None, angular_velocity=None, restitution=0.2,
+             friction=0.5, drag=None, inertia=None, external=0, orientation=None) -> Body:
     """Check and add one body (see ``GameAPI.add_body``); returns its handle. ``inertia``
-    (kg m²) replaces the one of the shape and mass; ``external`` (systems.rigid_body's
-    EXTERNAL or KINEMATIC) hands its integration to another physics engine
-    (engine/pymunk_bridge.py)."""
-    if sim.dim != 2:
-        raise ValueError("floating bodies are 2D only so far (dim=2)")
+    (kg m²; 3D: the 3 principal moments) replaces the one of the shape and mass;
+    ``external`` (systems.rigid_body's EXTERNAL or KINEMATIC) hands its integration to
+    another physics engine (engine/pymunk_bridge.py)."""
+    restitution = checks.number("restitution", restitution, non_negative=True, maximum=1.0)
+    friction = checks.number("friction", friction, non_negative=True)
+    drag = sim.material.viscosity if drag is None else checks.number("drag", drag,
+                                                                     non_negative=True)
+    if sim.dim == 3:
+        if points is not None:
+            raise ValueError("points: 3D bodies are spheres and boxes (no polygons)")
+        if angle != 0.0:
+            raise ValueError("angle: a 3D body's rotation is its orientation (a quaternion)")
+        row, local, inside_it = bodies_3d.add_body(
+            sim, shape, size, radius, density, mass, position, orientation, velocity,
+            angular_velocity, inertia, restitution, friction, drag, external)
+        return _add(sim, row, np.zeros((0, 3)), local, inside_it)
+    if orientation is not None:
+        raise ValueError("orientation: a 2D body's rotation is its angle (rad)")
     checks.choice("shape", shape, SHAPES)
     kind, params, verts, outline, area, gyration, centroid = _outline(shape, size, radius, points)
     if (density is None) == (mass is None):
@@ -191,11 +211,7 @@ def add_body(sim, shape, size=None, radius=None, points=None, density=None, mass
     pos = checks.vector("position", position, 2)
     angle = checks.number("angle", angle)
     vel = np.zeros(2) if velocity is None else checks.vector("velocity", velocity, 2)
-    omega = checks.number("angular_velocity", angular_velocity)
-    restitution = checks.number("restitution", restitution, non_negative=True, maximum=1.0)
-    friction = checks.number("friction", friction, non_negative=True)
-    drag = sim.material.viscosity if drag is None else checks.number("drag", drag,
-                                                                     non_negative=True)
+    omega = checks.number("angular_velocity", 0.0 if angular_velocity is None else angular_velocity)
     rot = _rotation(angle)
     centre = pos + rot @ centroid                      # points are about ``position``
     world = centre + outline @ rot.T
@@ -216,20 +232,25 @@ def add_body(sim, shape, size=None, radius=None, points=None, density=None, mass
         raise ValueError(f"{name}: the body is thinner than the kernel radius h = {sim.h:g} m")
     chosen = sites[(depth <= 0.0) & (depth >= -sim.h)]
     local = (chosen - centre) @ rot                    # world → body frame
-    bodies = sim.components_of(RigidBodies) or sim.attach(RigidBodies())
+    row = dict(kind=kind, params=params, position=centre, angle=angle,
+               velocity=vel, omega=omega, mass=mass, inertia=inertia,
+               volume=area, radius=float(np.max(np.hypot(outline[:, 0], outline[:, 1]))),
+               restitution=restitution, friction=friction, drag=drag,
+               force=np.zeros(2), torque=0.0, fluid_force=np.zeros(2), fluid_torque=0.0,
+               applied_force=np.zeros(2), applied_torque=0.0, impulse=np.zeros(2),
+               angular_impulse=0.0, external=int(external),
+               frame_impulse=np.zeros(2), frame_angular_impulse=0.0)
+    return _add(sim, row, verts, local, lambda x: inside(x, one))
+
+
+def _add(sim, row, verts, local, inside_it) -> Body:
+    """Append a checked body's row, place it, remove the water inside it."""
+    bodies = sim.components_of(RigidBodies) or sim.attach(RigidBodies.empty(sim.dim))
     body_id = bodies.next_id
-    bodies.append(dict(ids=body_id, kind=kind, params=params, position=centre, angle=angle,
-                       velocity=vel, omega=omega, mass=mass, inertia=inertia,
-                       volume=area, radius=float(np.max(np.hypot(outline[:, 0], outline[:, 1]))),
-                       restitution=restitution, friction=friction, drag=drag,
-                       force=np.zeros(2), torque=0.0, fluid_force=np.zeros(2), fluid_torque=0.0,
-                       applied_force=np.zeros(2), applied_torque=0.0, impulse=np.zeros(2),
-                       angular_impulse=0.0, external=int(external),
-                       frame_impulse=np.zeros(2), frame_angular_impulse=0.0), verts, local)
-    speed = np.hypot(bodies.velocity[:, 0], bodies.velocity[:, 1])
-    bodies.max_speed = float(np.max(speed + np.abs(bodies.omega) * bodies.radius))
+    bodies.append(dict(row, ids=body_id), verts, local)
+    bodies.max_speed = max_speed(bodies)
     place(bodies, sim.component(BoundaryParticles), sim.component(CellGrid))
-    sim.remove_particles(lambda x: inside(x, one))
+    sim.remove_particles(inside_it)
     return Body(sim, body_id)
 
 
@@ -238,8 +259,7 @@ def place_all(sim):
     outside (engine/pymunk_bridge.py), and refresh the speed the time step reads."""
     bodies = sim.components_of(RigidBodies)
     place(bodies, sim.component(BoundaryParticles), sim.component(CellGrid))
-    speed = np.hypot(bodies.velocity[:, 0], bodies.velocity[:, 1])
-    bodies.max_speed = float(np.max(speed + np.abs(bodies.omega) * bodies.radius))
+    bodies.max_speed = max_speed(bodies)
 
 
 def remove_body(sim, body: Body):
@@ -257,8 +277,11 @@ def bodies(sim) -> list[Body]:
 
 
 def world_outline(sim, body: Body) -> np.ndarray:
-    """The body's outline in the world (a circle as a CIRCLE_SIDES-gon), counter-clockwise."""
+    """The body's outline in the world (a circle as a CIRCLE_SIDES-gon), counter-clockwise
+    (2D bodies)."""
     rigid, k = body._rows()
+    if rigid.dim != 2:
+        raise ValueError("world_outline: a 3D body has no outline (2D bodies only)")
     if rigid.kind[k] == CIRCLE:
         r = rigid.params[k, 3]
         t = np.linspace(0.0, 2.0 * np.pi, CIRCLE_SIDES, endpoint=False)
@@ -296,7 +319,11 @@ def _below(poly, a, b):
 def submerged_fraction(sim, body: Body) -> float:
     """Share of the body's area below the water surface beside it: ``surface_height`` a kernel
     radius plus a spacing beyond each side of the body (inside it there is no water to read),
-    joined by a straight line; no water on a side reads as the floor."""
+    joined by a straight line; no water on a side reads as the floor. In 3D: its volume below
+    the plane through the surface beside it (engine/bodies_3d.py)."""
+    if sim.dim == 3:
+        rigid, k = body._rows()
+        return bodies_3d.submerged_fraction(sim, rigid, k)
     poly = world_outline(sim, body)
     lo, hi = sim.domain
     margin = sim.h + sim.spacing

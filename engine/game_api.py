@@ -73,18 +73,20 @@ class GameAPI:
     @recorded
     def add_body(self, shape: str, size=None, radius=None, points=None, density=None,
                  mass=None, position=None, angle: float = 0.0, velocity=None,
-                 angular_velocity: float = 0.0, restitution: float = 0.2, friction: float = 0.5,
-                 drag=None) -> "rigid.Body":
-        """A rigid body (2D) the water pushes and that pushes the water (docs/bodies.md):
+                 angular_velocity=None, restitution: float = 0.2, friction: float = 0.5,
+                 drag=None, orientation=None) -> "rigid.Body":
+        """A rigid body the water pushes and that pushes the water (docs/bodies.md). 2D:
         ``shape`` "box" (``size`` (w, h)), "circle" (``radius``) or "polygon" (``points``, a
-        convex outline in the body frame about ``position``), with ``density`` (kg/m³) or
-        ``mass``, at ``position`` (its centre of mass; a polygon's is its centroid) and
-        ``angle`` (rad). ``restitution`` and ``friction`` are its contacts with the walls;
-        ``drag`` the viscosity (Pa·s) between it and the water (default the water's). The
-        fluid inside it is removed. Returns its handle; bad input raises, naming the argument,
-        and changes nothing."""
+        convex outline in the body frame about ``position``) at ``angle`` (rad). 3D: "sphere"
+        (``radius``) or "box" (``size`` (x, y, z)) at ``orientation`` (a quaternion (w, x, y,
+        z); ``angular_velocity`` a vector). With ``density`` (kg/m³) or ``mass``, at
+        ``position`` (its centre of mass; a polygon's is its centroid). ``restitution`` and
+        ``friction`` are its contacts with the walls; ``drag`` the viscosity (Pa·s) between it
+        and the water (default the water's). The fluid inside it is removed. Returns its
+        handle; bad input raises, naming the argument, and changes nothing."""
         return rigid.add_body(self, shape, size, radius, points, density, mass, position, angle,
-                              velocity, angular_velocity, restitution, friction, drag)
+                              velocity, angular_velocity, restitution, friction, drag,
+                              orientation=orientation)
 
     @recorded
     def remove_body(self, body: "rigid.Body"):
@@ -104,8 +106,9 @@ class GameAPI:
         return rigid.bodies(self)
 
     def submerged_fraction(self, body: "rigid.Body") -> float:
-        """Share (0–1) of ``body``'s area below the local water surface: ``surface_height``
-        just beyond each side of the body, joined by a straight line across it."""
+        """Share (0–1) of ``body``'s area (volume, 3D) below the local water surface:
+        ``surface_height`` just beyond each side of the body, joined by a straight line (a
+        plane) across it."""
         return rigid.submerged_fraction(self, body)
 
     # --- snapshots -----------------------------------------------------------------------

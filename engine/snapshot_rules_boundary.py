@@ -52,13 +52,15 @@ def bodies_rule(c, cls, node, path):
     """RigidBodies: one finite row per body in every array of ROWS, slices within their arrays."""
     k = c.bodies
     for name in cls.ROWS:
-        shape = (k,) + ((2,) if name in PAIRS else (7,) if name == "params" else ())
+        columns = cls.COLUMNS.get(name, (None, None))[0 if c.dim == 2 else 1]
+        shape = (k,) + (() if columns is None else (columns,))
         c.finite(c.array(node, name, path, ("int64",) if name in INTS else F64, shape), f"{path}.{name}")
     for name, lo, hi in (("kind", 0, 2), ("external", 0, 2), ("mass", 1e-300, math.inf),
                          ("inertia", 1e-300, math.inf), ("radius", 1e-300, math.inf)):
-        c.within(c.array(node, name, path, ("int64",) if name in INTS else F64, (k,)), f"{path}.{name}", lo, hi)
+        shape = (k, 3) if name == "inertia" and c.dim == 3 else (k,)
+        c.within(c.array(node, name, path, ("int64",) if name in INTS else F64, shape), f"{path}.{name}", lo, hi)
     for first, last, rows in (("first", "last", "vertices"), ("local_first", "local_last", "local")):
-        size = c.finite(c.array(node, rows, path, F64, (None, 2)), f"{path}.{rows}").shape[0]
+        size = c.finite(c.array(node, rows, path, F64, (None, c.dim)), f"{path}.{rows}").shape[0]
         a, b = (c.array(node, x, path, ("int64",), (k,)) for x in (first, last))
         for x, v in ((first, a), (last, b)):
             c.within(v, f"{path}.{x}", 0, size)
@@ -67,4 +69,3 @@ def bodies_rule(c, cls, node, path):
 
 
 INTS = ("ids", "kind", "first", "last", "local_first", "local_last", "external")
-PAIRS = ("position", "velocity", "force", "fluid_force", "applied_force", "impulse", "frame_impulse")
