@@ -303,8 +303,8 @@ class DemoApp:
                 pygame.draw.polygon(self.screen, WALLS, cam.to_screen(obstacles.vertices[a:b]))
 
     def draw_bodies(self):
-        """Floating bodies (engine/bodies.py) as wooden shapes with a dark outline."""
-        for body in self.sim.bodies:
+        """Floating bodies (engine/bodies.py) as wooden shapes with a dark outline (2D)."""
+        for body in (self.sim.bodies if self.sim.dim == 2 else ()):
             outline = self.camera.to_screen(world_outline(self.sim, body))
             pygame.draw.polygon(self.screen, BODY, outline)
             pygame.draw.polygon(self.screen, BODY_EDGE, outline, 2)

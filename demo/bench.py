@@ -298,8 +298,9 @@ def main(argv=None):
             print(json.dumps(rows))
         return
     if args.bodies:
-        from demo.bench_bodies import run as bodies_table
-        rows = bodies_table(out=(lambda line: None) if args.json else _print_now)
+        from demo.bench_bodies import run as bodies_table, run_3d
+        quiet = (lambda line: None) if args.json else _print_now
+        rows = bodies_table(out=quiet) + run_3d(out=quiet)
         if args.json:
             print(json.dumps(rows))
         return

@@ -10,6 +10,9 @@ for boxes that sink) and the median ms per frame.
 Three ways to move the box: Flot integrates it (``sim.add_body``); pymunk does, stepped once a
 frame with the frame's impulse (``split=1``); pymunk does, stepped with each of the water's
 substeps (the bridge's default).
+
+Then 3D (tests/test_bodies_3d.py's Archimedes case): a 1 × 1 m tank 0.4 m deep at 5 cm, a
+0.4 m cube (8 spacings) of density 500, each solver, the same 4 s and 1 s.
 """
 import math
 import statistics
@@ -83,4 +86,36 @@ def run(solvers=("pbf", "dfsph"), densities=(250.0, 500.0, 2000.0), out=print):
                 bottom = f"{r['bottom']:.2f}" if density > 1000 else "–"
                 out(f"| {solver} | {density:g} | {way} | {r['fraction']:.3f} | {r['bob']:.2f} "
                     f"| {r['tilt']:.3f} | {bottom} | {r['ms']:.1f} |")
+    return rows
+
+
+def settle_3d(solver, density=500.0, side=0.4, settle_frames=240, frames=60):
+    """One row of the 3D table (module docstring)."""
+    sim = Simulation(3, domain=(1.0, 0.8, 1.0), spacing=0.05, solver=solver)
+    sim.add_block((0.0, 0.0, 0.0), (1.0, 0.4, 1.0), hydrostatic=True)
+    cube = sim.add_body("box", size=(side,) * 3, density=density,
+                        position=(0.5, 0.4 + side / 2 - side * density / 1000.0, 0.5))
+    for _ in range(settle_frames):
+        sim.step(1 / 60)
+    fractions, heights, tilt, ms = [], [], 0.0, []
+    for _ in range(frames):
+        t0 = time.perf_counter()
+        sim.step(1 / 60)
+        ms.append(1e3 * (time.perf_counter() - t0))
+        fractions.append(sim.submerged_fraction(cube))
+        heights.append(cube.position[1])
+        tilt = max(tilt, 2.0 * math.asin(min(1.0, float(np.linalg.norm(cube.angle[1:])))))
+    return dict(solver=solver, density=density, dim=3, fraction=float(np.mean(fractions)),
+                bob=float(np.ptp(heights) / 0.05), tilt=tilt, ms=statistics.median(ms))
+
+
+def run_3d(solvers=("pbf", "dfsph", "wcsph"), out=print):
+    rows = []
+    out("| solver (3D) | density | submerged | bobbing (spacings) | tilt (rad) | ms/frame |")
+    out("|---|---|---|---|---|---|")
+    for solver in solvers:
+        r = settle_3d(solver)
+        rows.append(r)
+        out(f"| {solver} | {r['density']:g} | {r['fraction']:.3f} | {r['bob']:.2f} "
+            f"| {r['tilt']:.3f} | {r['ms']:.1f} |")
     return rows

@@ -40,8 +40,9 @@ class Grab:
         return self.body is not None
 
     def start(self, sim, point) -> bool:
-        """Pick up the topmost body under ``point`` (world m); False if there is none."""
-        for body in reversed(sim.bodies):
+        """Pick up the topmost body under ``point`` (world m); False if there is none (or the
+        simulation is 3D: its bodies are not grabbed)."""
+        for body in (reversed(sim.bodies) if sim.dim == 2 else ()):
             if inside(world_outline(sim, body), point):
                 c, s = math.cos(body.angle), math.sin(body.angle)
                 r = np.asarray(point, float) - body.position
