@@ -215,3 +215,36 @@ def test_archimedes_in_3d_a_cube_of_density_500_floats_half_submerged():
         fractions.append(sim.submerged_fraction(cube))
     assert np.mean(fractions) == pytest.approx(0.50, abs=0.05)
     assert np.linalg.norm(cube.angle[1:]) < 0.1             # it floats upright
+
+
+SCENE = """
+[simulation]
+dim = 3
+domain = [1.0, 0.8, 1.0]
+spacing = 0.05
+solver = "pbf"
+
+[[block]]
+lo = [0.0, 0.0, 0.0]
+hi = [1.0, 0.4, 1.0]
+
+[[body]]
+shape = "box"
+size = [0.3, 0.2, 0.3]
+density = 500.0
+position = [0.5, 0.4, 0.5]
+orientation = [0.9, 0.0, 0.3, 0.0]
+"""
+
+
+def test_a_3d_scene_file_declares_a_body_with_its_orientation(tmp_path):
+    from engine.scene_file import SceneError, load
+    path = tmp_path / "crate.toml"
+    path.write_text(SCENE)
+    sim = load(path)
+    (crate,) = sim.bodies
+    assert crate.mass == pytest.approx(9.0)
+    assert np.allclose(crate.angle, np.array([0.9, 0.0, 0.3, 0.0]) / np.hypot(0.9, 0.3))
+    path.write_text(SCENE.replace("orientation = [0.9, 0.0, 0.3, 0.0]", "orientation = [1.0, 0.0]"))
+    with pytest.raises(SceneError, match=r"\[\[body\]\] #1: orientation"):
+        load(path)
