@@ -149,6 +149,15 @@ class FluidBody:
         b.position, b.volume, b.owner = pos, vol, own
         boundary.resort(b, self.grid)
 
+    def keep_boundary(self, keep):
+        """Keep only the boundary particles where ``keep`` (a boolean per row) and re-sort."""
+        b = self.boundary
+        if b.moving:
+            b.velocity = np.ascontiguousarray(b.velocity[keep])
+        b.position = np.ascontiguousarray(b.position[keep])
+        b.volume, b.owner = b.volume[keep], b.owner[keep]
+        boundary.resort(b, self.grid)
+
     def embed_in_current_world(self, processor, priority):
         """Give the caller's current world an entity holding the body's own component objects
         (so the game's processors see the fluid) and ``processor`` at ``priority``. The body

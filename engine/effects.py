@@ -1,9 +1,14 @@
 """The effects a body simulates (systems.registry.EFFECTS), and the stirrer, the mouse's hand.
 
 An effect is attached by its system's own ``attach(sim, **params)``, which puts its
-components on the body; a body without an effect's components never runs its system. The
-stirrer is an entity of its own that exists only while the water is being stirred.
+components on the body; a body without an effect's components never runs its system. It is
+taken off again by its system's ``detach(sim)`` where the system has one (an effect that also
+changed shared state: the obstacles' boundary particles, the viscous time-step limit), else by
+taking every component its module defines off the body. The stirrer is an entity of its own
+that exists only while the water is being stirred.
 """
+import sys
+
 import esper
 import numpy as np
 
@@ -33,6 +38,22 @@ class Effects:
         if not getattr(EFFECTS[name], "one_shot", False):     # a kick is not kept as an effect
             self.names.append(name)
         return attached
+
+    def remove(self, sim, name):
+        """Take every instance of the effect ``name`` off (module docstring)."""
+        checks.choice("effect", name, EFFECTS)
+        if name not in self.names:
+            raise ValueError(f"effect {name!r} is not on this simulation (it has {self.names})")
+        system = EFFECTS[name]
+        detach = getattr(system, "detach", None)
+        if detach is not None:
+            detach(sim)
+        else:
+            module = sys.modules[system.__module__]
+            for kind in vars(module).values():
+                if isinstance(kind, type) and kind.__module__ == module.__name__:
+                    sim.detach(kind)
+        self.names = [n for n in self.names if n != name]
 
     def stir(self, position, velocity, radius, strength, mode):
         dim = self.body.fluid.dim

@@ -19,7 +19,7 @@ from collections.abc import Callable
 import numpy as np
 
 from systems.core import checks
-from systems.core.components import WCSPH, Stirrer
+from systems.core.components import WCSPH, BoundaryParticles, Stirrer
 from systems.core.query import cell_volume_per_rest_volume
 from systems.registry import REGISTRY
 from systems.viscosity_force import attach_viscosity, viscosity_components
@@ -245,6 +245,12 @@ class Simulation(GameAPI):
         body without an effect never runs its system."""
         return self._effects.add(self, name, params)
 
+    @recorded
+    def remove_effect(self, name: str, /):
+        """Take the effect ``name`` off (every instance of it): its system stops running and
+        costs nothing again; the water keeps its state. Unknown or absent names raise."""
+        self._effects.remove(self, name)
+
     effects = property(lambda self: list(self._effects.names), doc="Names of the effects added.")
 
     @recorded
@@ -262,6 +268,10 @@ class Simulation(GameAPI):
         self._effects.stop_stirring()
 
     stirrer = property(lambda self: self._effects.stirrer, doc="The active Stirrer, or None.")
+
+    def remove_boundary(self, owner: int):
+        """Take out the boundary particles of ``owner`` (an obstacle's index) and re-sort."""
+        self._body.keep_boundary(self.component(BoundaryParticles).owner != owner)
 
     def detach(self, kind: type):
         """Take the component of type ``kind`` off the fluid's entity, if it has one."""

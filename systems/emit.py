@@ -83,6 +83,12 @@ class Emit(esper.Processor):
         sim.attach(emitter)
         return emitter
 
+    @staticmethod
+    def detach(sim):
+        """The nozzle goes; the time step no longer counts its jet."""
+        sim.detach(Emitter)
+        sim.component(StepControl).source_speed = 0.0
+
     def process(self, dt):
         for ent, (_fluid, emitter, kernel) in esper.get_components(*self.requires):
             if not emitter.on or dt <= 0.0:

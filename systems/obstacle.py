@@ -132,6 +132,14 @@ class ObstacleCollision(esper.Processor):
         sim.remove_particles(lambda x: _inside(x, one))
         return obstacles
 
+    @staticmethod
+    def detach(sim):
+        """Every obstacle goes, with its boundary particles (the walls' and bodies' stay)."""
+        obstacles = sim.components_of(Obstacles)
+        for k in range(0 if obstacles is None else len(obstacles.kinds)):
+            sim.remove_boundary(k)
+        sim.detach(Obstacles)
+
     def process(self, dt):
         for _, (fluid, obs, pos, vel) in esper.get_components(*self.requires):
             push_out(pos.data, vel.data, fluid.count, dt, obs.kinds, obs.params, obs.first,

@@ -21,6 +21,10 @@ class Stir(esper.Processor):
     def attach(sim, position, velocity=None, radius=0.25, strength=30.0, mode="push"):
         """A stirrer held still in the water (Simulation.stir); the demo's mouse moves it."""
         return sim.stir(position, velocity, radius, strength, mode)
+
+    @staticmethod
+    def detach(sim):
+        sim.stop_stirring()
     requires = (Stirrer,)
     fluid = (Fluid, Position, Velocity, Acceleration)
 

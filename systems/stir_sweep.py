@@ -80,6 +80,16 @@ class SweepStirrer(esper.Processor):
         sim.attach(sweep)
         return sweep
 
+    @staticmethod
+    def detach(sim):
+        """The sweep and the stirrer entity it moves."""
+        sweep = sim.components_of(StirSweep)
+        if sweep is not None and sweep.entity is not None:
+            with sim._body.in_world():
+                if esper.entity_exists(sweep.entity):
+                    esper.delete_entity(sweep.entity, immediate=True)
+        sim.detach(StirSweep)
+
     def process(self, dt):
         for _, (_, sweep) in esper.get_components(*self.requires):
             if sweep.entity is None or not esper.entity_exists(sweep.entity):

@@ -161,6 +161,13 @@ class Triggers(esper.Processor):
                     return
         raise ValueError(f"{trigger!r} is not a trigger of this simulation (removed already?)")
 
+    @staticmethod
+    def detach(sim):
+        """Every trigger's entity goes."""
+        with sim._body.in_world():
+            for entity, _ in list(esper.get_component(Trigger)):
+                esper.delete_entity(entity, immediate=True)
+
     def process(self, dt):
         triggers = sorted(esper.get_component(Trigger), key=lambda pair: pair[0])
         outbox = outbox_of_world()

@@ -38,6 +38,13 @@ class ViscosityForce(esper.Processor):
             raise ValueError(f"material {names} has no viscosity to simulate" if len(sim.materials) == 1
                              else f"materials {names} have no viscosity to simulate")
         return attach_viscosity(sim, solver)
+
+    @staticmethod
+    def detach(sim):
+        """No viscosity, explicit or implicit, and no viscous time-step limit."""
+        for kind in (Viscosity, ImplicitViscosity, ViscousCorrection):
+            sim.detach(kind)
+        sim._control.viscous_dt = float("inf")
     requires = (Fluid, Viscosity, Position, Velocity, Mass, Density, Acceleration, Kernel,
                 FluidNeighbours)
 
