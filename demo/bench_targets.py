@@ -125,14 +125,21 @@ def _fresh_process(code, env=None):
 
 
 FIRST_FRAME = """
-import os
+import json, os, time
+t0 = time.perf_counter()
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 from engine import scenes
 from demo.bench_targets import _render_setup
+t1 = time.perf_counter()
 sim = scenes.build("pool", particles={n})
 screen, camera, tank, renderer = _render_setup(sim)
+t2 = time.perf_counter()
 sim.step(1 / 60)
+t3 = time.perf_counter()
 renderer.draw(screen, sim.positions, sim.velocities, camera, sim.spacing, tank)
+t4 = time.perf_counter()
+print(json.dumps(dict(imports=t1 - t0, scene=t2 - t1, step=t3 - t2, draw=t4 - t3,
+                      systems={{k: v / 1e3 for k, v in sim.timings.items()}})))
 """
 
 
@@ -142,9 +149,9 @@ def first_frame(particles=20000):
     code = FIRST_FRAME.format(n=particles)
     with tempfile.TemporaryDirectory() as cache:
         env = dict(NUMBA_CACHE_DIR=cache)
-        cold, _ = _fresh_process(code, env)
+        cold, parts = _fresh_process(code, env)
         warm = min(_fresh_process(code, env)[0] for _ in range(2))
-    return dict(particles=particles, cold_s=cold, warm_s=warm)
+    return dict(particles=particles, cold_s=cold, warm_s=warm, cold_parts=json.loads(parts))
 
 
 MEMORY = """
@@ -305,6 +312,11 @@ def print_targets(r):
           f"spawn to exit): cold cache (one run) {cold:.1f} s (target <= {t['cold_s']}: "
           f"{verdict(cold <= t['cold_s'])}), warm (best of 2) {warm:.2f} s (target <= "
           f"{t['warm_s']}: {verdict(warm <= t['warm_s'])})")
+    c = f["cold_parts"]
+    slowest = sorted(c["systems"].items(), key=lambda kv: -kv[1])[:6]
+    print(f"   cold, where it goes (s): imports {c['imports']:.1f}, scene {c['scene']:.1f}, first step "
+          f"{c['step']:.1f} (" + ", ".join(f"{k} {v:.1f}" for k, v in slowest) + f"), first draw "
+          f"{c['draw']:.1f}")
     m = r["memory"]
     print(f"6. memory at {m['particles']} particles (2D): (peak {m['peak'] / 2**20:.0f} MiB - loaded "
           f"{m['loaded'] / 2**20:.0f} MiB) / N = {m['bytes_per_particle']:.0f} bytes per particle "
