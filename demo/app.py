@@ -22,13 +22,13 @@ from engine.replay import InputLog, Player
 from systems.obstacle import BOX, CIRCLE, Obstacles
 from systems.stir_sweep import StirPath  # noqa: F401  (the --stir path; demo.app.StirPath)
 
+from .bodies3d import BODY, BODY_EDGE
 from .grab import Grab
 from .render import HONEY, Camera, MetaballRenderer
 from .view3d import View3D
 
 FRAME_DT = 1.0 / 60.0
 BACKGROUND, WALLS, HUD_TEXT = (18, 20, 26), (92, 98, 112), (205, 212, 224)
-BODY, BODY_EDGE = (176, 126, 74), (84, 56, 30)
 HUD_HEIGHT = 44
 
 # (label, scene name, overrides): what the number keys load. Sized to play at 60 fps on a

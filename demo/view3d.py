@@ -8,6 +8,7 @@ Shift+right-drag pulls the water towards the pointer; Shift+wheel sets the stirr
 import numpy as np
 import pygame
 
+from .bodies3d import draw_bodies
 from .camera3d import OrbitCamera
 from .render3d import HONEY, WATER, WaterRenderer3D, fluid_views, stir_point
 
@@ -90,6 +91,7 @@ class View3D:
         pos, vel, phase = fluid_views(sim)
         self.renderer.draw(screen, pos, vel, self.camera, sim.spacing, box=sim.domain,
                            phase=phase if len(sim.materials) > 1 else None)
+        draw_bodies(screen, sim, self.camera)
         stirrer = sim.stirrer
         if stirrer is not None:
             size = screen.get_size()

@@ -193,3 +193,15 @@ def test_headless_3d_screenshot_from_the_command_line(tmp_path):
                           "--view", "3d", "--frames", "1"], capture_output=True, text=True,
                          timeout=600)
     assert bad.returncode != 0 and "--view 3d" in bad.stderr
+
+
+def test_the_3d_view_draws_the_floating_bodies_where_they_are():
+    from demo.bodies3d import BODY
+    app = DemoApp(demo_scene("crates", dim=3), size=(480, 320))
+    assert app.view == "3d" and len(app.sim.bodies) == 4
+    app.run(frames=2)
+    pixels = pygame.surfarray.array3d(app.screen)
+    wood = np.all(np.abs(pixels.astype(int) - BODY) <= 80, axis=2) & (pixels[..., 0] > pixels[..., 2] + 40)
+    ball = app.sim.bodies[2]
+    x, y, _ = app.view3d.camera.project([ball.position], (480, 320))[0]
+    assert wood.sum() > 500 and wood[int(x), int(y)]          # the ball's disc, at the ball
