@@ -67,6 +67,11 @@ class PBF:
     iterations: int = 4
     relaxation: float = 1.0         # ε of eq. 11 in units of the rest lattice's D0
     tensile_k: float = 0.1
+    # stiffness ∝ 1/dt²: as the substep shrinks, water left compressed gains energy (a heavy box
+    # sinking onto the floor went back up at 6 m/s). ε × (dt_ref/dt)², dt_ref the longest substep
+    # of about the last stiffness_memory s, keeps it from jumping (XPBD's α/dt², Macklin 2016)
+    stiffness_memory: float = 0.2      # s; 0 turns it off
+    reference_dt: float = 0.0
     lam: np.ndarray = field(default_factory=lambda: np.zeros(0))
     lam_sum: np.ndarray = field(default_factory=lambda: np.zeros(0))
     rho_star: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -82,7 +87,7 @@ class PBF:
     # wall seconds and particle-passes of each kind of pass since the last read (benchmarks)
     pass_seconds: dict = field(default_factory=dict)
 
-    OPTIONS = ("iterations", "relaxation", "tensile_k")
+    OPTIONS = ("iterations", "relaxation", "tensile_k", "stiffness_memory")
 
     @classmethod
     def from_options(cls, **options):
@@ -90,15 +95,14 @@ class PBF:
         s = cls()
         if "iterations" in options:
             s.iterations = checks.integer("iterations", options["iterations"], minimum=1)
-        for key in ("relaxation", "tensile_k"):
+        for key in ("relaxation", "tensile_k", "stiffness_memory"):
             if key in options:
                 setattr(s, key, checks.number(key, options[key], non_negative=True))
         return s
 
     def fit(self, capacity, dim, dtype, phases):
-        """Scratch for ``capacity`` rows, in the body's float type (no per-substep allocation).
-        The counting sort's scratch is the body's CellGrid's: its grid is rebuilt at the next
-        substep's start and read by nothing after this solver."""
+        """Scratch for ``capacity`` rows in the body's float type (no per-substep allocation); the
+        counting sort's is the CellGrid's (rebuilt next substep, read by nothing after this)."""
         if (self.lam.shape[0] < capacity or self.sorted_x.shape[1] != dim
                 or self.sorted_x.dtype != dtype):
             self.sorted_x = np.zeros((capacity, dim), dtype)
@@ -114,6 +118,13 @@ class PBF:
     def record(self, name, kind, seconds, particle_passes):
         total = self.pass_seconds.get(name, (kind, 0.0, 0))
         self.pass_seconds[name] = (kind, total[1] + seconds, total[2] + particle_passes)
+
+    def stiffness_ratio(self, dt):
+        """(dt_ref/dt)², dt_ref decaying as exp(−dt/memory), never below dt (exactly 1 while the
+        substep holds or grows)."""
+        m = self.stiffness_memory
+        self.reference_dt = max(dt, self.reference_dt * math.exp(-dt / m)) if m > 0 else dt
+        return (self.reference_dt / dt) ** 2
 
 
 class PBFConstraints(esper.Processor):
@@ -152,7 +163,7 @@ class PBFConstraints(esper.Processor):
             h = kernel.h
             if s.stiffness_scale <= 0.0:
                 s.stiffness_scale = rest_constraint_scale(kernel)
-            eps = s.relaxation * s.stiffness_scale
+            eps = s.relaxation * s.stiffness_scale * s.stiffness_ratio(dt)
             # no correction moves a particle too far at once: a tenth of h per iteration, and
             # in all no faster than StepControl.correction_speed
             cap = min(CORRECTION_CAP * h, control.correction_speed * dt / s.iterations)

@@ -1,6 +1,8 @@
 """Every pressure solver (each key of engine.schedule.SOLVERS, so a solver added later is
 tested too): a still pool stays at rest with hydrostatic pressure, a dam break stays behind
 Ritter's bound, and switching solver changes nothing else. DFSPH and PBF specifics below."""
+import math
+
 import numpy as np
 import pytest
 
@@ -99,6 +101,18 @@ def test_pbf_is_stable_at_game_frames_with_its_default_substeps():
         p = sim.positions
         assert np.all(np.isfinite(p)) and np.all(np.abs(sim.velocities) < 30.0)
     assert measures.compression_pct(measures.densities_now(sim), 1000.0)[0] < 3.0
+
+
+def test_pbf_softens_when_the_substep_shrinks_and_forgets_it_over_its_memory():
+    from systems.pbf import PBF
+    s = PBF(stiffness_memory=0.2)
+    assert [s.stiffness_ratio(dt) for dt in (0.01, 0.01, 0.02)] == [1.0, 1.0, 1.0]
+    assert s.stiffness_ratio(0.005) == pytest.approx(16.0 * math.exp(-0.005 / 0.2) ** 2)
+    ratios = [s.stiffness_ratio(0.005) for _ in range(200)]      # 1 s at the short substep
+    assert all(a > b for a, b in zip(ratios, ratios[1:] + [0.0]) if a > 1.0)
+    assert ratios[-1] == 1.0                                      # back to full stiffness
+    off = PBF(stiffness_memory=0.0)
+    assert [off.stiffness_ratio(dt) for dt in (0.02, 0.005)] == [1.0, 1.0]
 
 
 def brute_force_density(sim):
