@@ -98,13 +98,14 @@ def test_an_emitters_jet_counts_in_the_cfl_from_the_first_substep():
 def test_the_force_limit_takes_the_last_substeps_acceleration_over_gravity():
     """λ √(h / a), a = max(|g|, |a + g|max of the previous substep). PBF (no signal speed),
     λ = 0.1, a stirrer pulling the block to its centre: the first substep knows only gravity
-    (λ √(h / g)); every later one is limited by the stirrer's pull, 4–10 g."""
+    (λ √(h / g)); every later one is limited by the stirrer's pull, 3–7 g (without PBF's
+    stiffness memory the squeeze escalated to 26 g within the frame)."""
     sim = block("pbf", max_dt=1.0, max_substeps=8, cfl=0.1)
     sim.stir((0.75, 0.75), radius=0.6, strength=20.0, mode="attract")
     log = run_frame(sim)
     assert log[0][2] == 0.0
     assert log[0][0] == pytest.approx(0.1 * math.sqrt(sim.h / 9.81), rel=1e-12)
-    assert all(a > 4 * 9.81 for _, _, a in log[1:])         # so gravity alone would not do
+    assert all(a > 2 * 9.81 for _, _, a in log[1:])         # so gravity alone would not do
     assert_limited_by("force", log, sim, stirrer=20.0)
 
 
