@@ -136,29 +136,29 @@ def integrate(x, q, v, omega, mass, inertia, force, torque, applied, applied_tor
         _advance(q, k, omega, dt)
 
 
-@numba.njit(cache=True)
-def _apply(k, r, direction, amount, v, omega, mass, rot, moments):
-    """Impulse ``amount`` along ``direction`` at r from body k's centre."""
-    arm = np.empty(3)
-    turn = np.empty(3)
+@numba.njit(inline="always", cache=True)
+def _spin_per_impulse(r, direction, rot, moments, arm, turn):
+    """arm = r × direction and turn = I⁻¹ arm: the spin a unit impulse along ``direction`` at r
+    gives."""
     arm[0] = r[1] * direction[2] - r[2] * direction[1]
     arm[1] = r[2] * direction[0] - r[0] * direction[2]
     arm[2] = r[0] * direction[1] - r[1] * direction[0]
     world_inertia(rot, moments, arm, turn, True)
+
+
+@numba.njit(cache=True)
+def _apply(k, r, direction, amount, v, omega, mass, rot, moments, arm, turn):
+    """Impulse ``amount`` along ``direction`` at r from body k's centre."""
+    _spin_per_impulse(r, direction, rot, moments, arm, turn)
     for d in range(3):
         v[k, d] += amount * direction[d] / mass[k]
         omega[k, d] += amount * turn[d]
 
 
 @numba.njit(cache=True)
-def _effective(k, r, direction, mass, rot, moments):
+def _effective(k, r, direction, mass, rot, moments, arm, turn):
     """1 / (the inverse mass body k shows along ``direction`` at r)."""
-    arm = np.empty(3)
-    turn = np.empty(3)
-    arm[0] = r[1] * direction[2] - r[2] * direction[1]
-    arm[1] = r[2] * direction[0] - r[0] * direction[2]
-    arm[2] = r[0] * direction[1] - r[1] * direction[0]
-    world_inertia(rot, moments, arm, turn, True)
+    _spin_per_impulse(r, direction, rot, moments, arm, turn)
     return 1.0 / (1.0 / mass[k] + arm[0] * turn[0] + arm[1] * turn[1] + arm[2] * turn[2])
 
 
@@ -231,21 +231,23 @@ def _solve_wall(k, normal, t1, t2, contact, count, v, omega, mass, rot, moments,
     jn = np.zeros(count)
     j1 = np.zeros(count)
     j2 = np.zeros(count)
+    arm = np.empty(3)
+    turn = np.empty(3)
     for _ in range(iterations):
         for c in range(count):
             r = contact[c, :3]
             old = jn[c]
             jn[c] = max(old + (target[c] - _speed_along(k, r, normal, v, omega))
-                        * _effective(k, r, normal, mass, rot, moments), 0.0)
-            _apply(k, r, normal, jn[c] - old, v, omega, mass, rot, moments)
-            _friction(k, r, t1, j1, c, mu * jn[c], v, omega, mass, rot, moments)
-            _friction(k, r, t2, j2, c, mu * jn[c], v, omega, mass, rot, moments)
+                        * _effective(k, r, normal, mass, rot, moments, arm, turn), 0.0)
+            _apply(k, r, normal, jn[c] - old, v, omega, mass, rot, moments, arm, turn)
+            _friction(k, r, t1, j1, c, mu * jn[c], v, omega, mass, rot, moments, arm, turn)
+            _friction(k, r, t2, j2, c, mu * jn[c], v, omega, mass, rot, moments, arm, turn)
 
 
 @numba.njit(inline="always", cache=True)
-def _friction(k, r, t, acc, c, limit, v, omega, mass, rot, moments):
+def _friction(k, r, t, acc, c, limit, v, omega, mass, rot, moments, arm, turn):
     """Coulomb friction along the wall's axis t: the accumulated impulse within ±limit."""
     old = acc[c]
-    acc[c] = min(max(old - _speed_along(k, r, t, v, omega) * _effective(k, r, t, mass, rot, moments),
-                     -limit), limit)
-    _apply(k, r, t, acc[c] - old, v, omega, mass, rot, moments)
+    change = _speed_along(k, r, t, v, omega) * _effective(k, r, t, mass, rot, moments, arm, turn)
+    acc[c] = min(max(old - change, -limit), limit)
+    _apply(k, r, t, acc[c] - old, v, omega, mass, rot, moments, arm, turn)

@@ -92,15 +92,19 @@ BAD = [
 ]
 
 
-@pytest.mark.parametrize("params, word", BAD)
-def test_bad_bodies_are_refused_naming_the_argument_and_change_nothing(params, word):
-    sim = pool()
+def refused_and_unchanged(sim, params, word):
+    """``sim.add_body(**params)`` raises naming ``word`` and leaves water, walls and bodies."""
     before = (sim.count, sim.positions, sim.component(BoundaryParticles).position.copy())
     with pytest.raises((ValueError, TypeError), match=word):
         sim.add_body(**params)
     assert sim.count == before[0] and np.array_equal(sim.positions, before[1])
     assert np.array_equal(sim.component(BoundaryParticles).position, before[2])
     assert sim.bodies == []
+
+
+@pytest.mark.parametrize("params, word", BAD)
+def test_bad_bodies_are_refused_naming_the_argument_and_change_nothing(params, word):
+    refused_and_unchanged(pool(), params, word)
 
 
 def test_a_scene_without_bodies_runs_none_of_their_systems():

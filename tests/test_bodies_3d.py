@@ -7,6 +7,7 @@ import pytest
 from engine import Simulation
 from systems.core.components import BoundaryParticles
 from systems.rigid_body import RigidBodies
+from test_bodies import momentum, refused_and_unchanged
 
 S = 0.05
 
@@ -137,13 +138,7 @@ BAD = [
 
 @pytest.mark.parametrize("params, word", BAD)
 def test_bad_3d_bodies_are_refused_naming_the_argument_and_change_nothing(params, word):
-    sim = tank(depth=0.3)
-    before = (sim.count, sim.positions, sim.component(BoundaryParticles).position.copy())
-    with pytest.raises((ValueError, TypeError), match=word):
-        sim.add_body(**params)
-    assert sim.count == before[0] and np.array_equal(sim.positions, before[1])
-    assert np.array_equal(sim.component(BoundaryParticles).position, before[2])
-    assert sim.bodies == []
+    refused_and_unchanged(tank(depth=0.3), params, word)
 
 
 # --- with the water ---------------------------------------------------------------------------
@@ -153,13 +148,6 @@ def test_submerged_fraction_in_3d_is_zero_in_the_air_and_one_deep_down():
     deep = sim.add_body("box", size=(0.2, 0.2, 0.2), density=500.0, position=(0.7, 0.25, 0.7))
     assert sim.submerged_fraction(high) == 0.0
     assert sim.submerged_fraction(deep) == 1.0
-
-
-def momentum(sim):
-    p = (sim.water_masses[:, None] * sim.velocities).sum(axis=0)
-    for b in sim.bodies:
-        p = p + b.mass * b.velocity
-    return p
 
 
 def test_water_and_a_3d_body_keep_their_momentum_in_zero_gravity():
