@@ -190,7 +190,7 @@ def add_body(sim, shape, size=None, radius=None, points=None, density=None, mass
     if sim.dim == 3:
         if points is not None:
             raise ValueError("points: 3D bodies are spheres and boxes (no polygons)")
-        if angle != 0.0:
+        if not (isinstance(angle, (int, float)) and angle == 0.0):
             raise ValueError("angle: a 3D body's rotation is its orientation (a quaternion)")
         row, local, inside_it = bodies_3d.add_body(
             sim, shape, size, radius, density, mass, position, orientation, velocity,
