@@ -11,7 +11,8 @@ or, in a game's own esper world, ``coupling.embed()`` once and ``esper.process(1
 frame (``PymunkStep``, the one processor that steps both, in order).
 
 ``couple`` turns every shape of the space's dynamic and kinematic bodies into an external
-Flot body (engine/bodies.py): its collider read with ``Poly.get_vertices`` and
+Flot body (engine/bodies.py): its collider read with ``Poly.get_vertices`` (a ``Poly.radius``
+rounds its corners: the outline grows by it, each corner an arc of ``ARC_POINTS``) and
 ``Circle.radius``/``Circle.offset``, its boundary particles sampled like any body's. pymunk
 integrates those bodies, not Flot: Flot sums the water's push (pressure, drag, push-out) on
 each shape into one impulse and one angular impulse and hands them back with
@@ -44,6 +45,29 @@ from engine import bodies as rigid
 from engine.world import WorldSwitch
 from systems.core import checks
 from systems.rigid_body import EXTERNAL, KINEMATIC, RigidBodies
+
+ARC_POINTS = 4           # points on each rounded corner of a Poly with a radius
+
+
+def rounded(points, radius):
+    """The convex outline ``points`` (either winding) grown by ``radius``: each edge moved out
+    by it, each corner an arc of ARC_POINTS points between the two edges' normals."""
+    p = np.asarray(points, float)
+    if radius <= 0.0:
+        return p
+    x, y = p[:, 0], p[:, 1]
+    if np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y) < 0:
+        p = p[::-1]                                   # counter-clockwise: outward is right
+    edge = np.roll(p, -1, axis=0) - p
+    normal = np.stack([edge[:, 1], -edge[:, 0]], axis=1) / np.hypot(edge[:, 0], edge[:, 1])[:, None]
+    out = []
+    for k in range(len(p)):
+        a = math.atan2(*normal[k - 1][::-1])          # the edge before the corner, then after
+        b = math.atan2(*normal[k][::-1])
+        b += 2 * math.pi if b < a else 0.0
+        for t in np.linspace(a, b, ARC_POINTS):
+            out.append(p[k] + radius * np.array([math.cos(t), math.sin(t)]))
+    return np.array(out)
 
 
 @dataclass
@@ -108,8 +132,9 @@ class PymunkCoupling:
         if isinstance(shape, pymunk.Circle):
             return dict(shape="circle", radius=shape.radius / self.scale), self._vector(shape.offset)
         if isinstance(shape, pymunk.Poly):
-            points = [self._vector(v) for v in shape.get_vertices()]
-            return dict(shape="polygon", points=points), np.zeros(2)
+            points = rounded([self._vector(v) for v in shape.get_vertices()],
+                             shape.radius / self.scale)
+            return dict(shape="polygon", points=[tuple(v) for v in points]), np.zeros(2)
         raise ValueError(f"shape: a {type(shape).__name__} on a moving body cannot float "
                          f"(circles and polygons can)")
 
@@ -162,8 +187,8 @@ class PymunkCoupling:
             self.sim.add_effect("obstacle", shape="circle", centre=tuple(world(shape.offset)),
                                 radius=shape.radius / self.scale)
         elif isinstance(shape, pymunk.Poly):
-            self.sim.add_effect("obstacle", shape="polygon",
-                                points=[tuple(world(v)) for v in shape.get_vertices()])
+            outline = rounded([world(v) for v in shape.get_vertices()], shape.radius / self.scale)
+            self.sim.add_effect("obstacle", shape="polygon", points=[tuple(v) for v in outline])
         elif isinstance(shape, pymunk.Segment):
             a, b = world(shape.a), world(shape.b)
             t = b - a

@@ -177,6 +177,23 @@ def test_static_shapes_become_obstacles_and_wall_segments_are_the_walls():
     assert not ((np.abs(x[:, 1] - 0.3) < 0.5 * sim.h) & (np.abs(x[:, 0] - 1.1) < 0.2)).any()
 
 
+@pytest.mark.parametrize("y_down", [False, True])
+def test_a_rounded_poly_floats_as_its_rounded_outline(y_down):
+    """Poly.radius grows the outline: the body's area is w h + 2 r (w + h) + π r² (its corners
+    arcs of 4 points: 0.24 % under), in pixels with y down too."""
+    sim = pool(depth=0.0)
+    space, scale = space_for(y_down)
+    body = pymunk.Body()
+    body.position = pixel(0.8, 0.6, y_down)
+    shape = pymunk.Poly.create_box(body, (0.4 * scale, 0.2 * scale), radius=0.05 * scale)
+    shape.density = 500.0 / scale ** 2
+    space.add(body, shape)
+    flot = couple(sim, space, scale=scale, y_down=y_down).flot_bodies(body)[0]
+    exact = 0.4 * 0.2 + 2 * 0.05 * 0.6 + math.pi * 0.05 ** 2
+    assert flot.volume == pytest.approx(exact, rel=5e-3) and flot.volume < exact
+    assert np.allclose(flot.position, (0.8, 0.6))
+
+
 def test_a_kinematic_body_pushes_the_water_and_takes_nothing_back():
     sim = pool()
     space, _ = space_for(False)
