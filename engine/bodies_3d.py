@@ -14,6 +14,7 @@ import numpy as np
 
 from systems.core import checks
 from systems.obstacle import BOX, CIRCLE, Obstacles, signed_distances
+from systems.rigid_body_3d import rotation
 
 SHAPES = {"sphere": CIRCLE, "box": BOX}
 VOLUME_SAMPLES = 40      # per axis
@@ -31,10 +32,10 @@ def quaternion(orientation) -> np.ndarray:
 
 
 def rotation_matrix(q) -> np.ndarray:
-    w, x, y, z = q
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    """The rotation of the unit quaternion ``q`` (w, x, y, z): the kernels' own."""
+    out = np.empty((3, 3))
+    rotation(np.asarray(q, np.float64).reshape(1, 4), 0, out)
+    return out
 
 
 def shape(name, size, radius):

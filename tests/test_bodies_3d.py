@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from engine import Simulation
+from engine.bodies_3d import rotation_matrix
 from systems.core.components import BoundaryParticles
 from systems.rigid_body import RigidBodies
 from test_bodies import momentum, refused_and_unchanged
@@ -80,10 +81,7 @@ def test_a_box_spun_about_its_middle_axis_tumbles_keeping_its_angular_momentum()
 
     def body_frame():
         rigid = sim.component(RigidBodies)
-        w, x, y, z = rigid.angle[0]
-        rot = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+        rot = rotation_matrix(rigid.angle[0])
         spin = rot.T @ rigid.omega[0]
         moments = rigid.inertia[0]
         return spin, rot @ (moments * spin), 0.5 * spin @ (moments * spin)
