@@ -243,7 +243,8 @@ def check_meta(meta, fmt, version):
     options = s["solver_options"]
     if options is not None:
         for key, value in _fields("settings.solver_options", options, (), tuple(options)).items():
-            _num(f"settings.solver_options.{key}", value)
+            if not isinstance(value, bool):      # a switch (PBF's pair_data) or a number
+                _num(f"settings.solver_options.{key}", value)
     _num("settings.xsph", s["xsph"], lo=0.0)
     if not isinstance(s["viscosity"], bool):
         _fail("settings.viscosity", "must be true or false", s["viscosity"])

@@ -40,8 +40,10 @@ from systems.core import checks
 from systems.core.components import (Acceleration, BoundaryNeighbours, BoundaryParticles, Density,
                                Fluid, FluidNeighbours, Gravity, Kernel, Mass, Material,
                                ParticleArray, Phase, Position, Pressure, StepControl, Velocity)
-from systems.core.kernels import (FASTMATH, add_weighted, fixed_order_mean, spiky_gradient,
-                            squared_norm)
+from systems.core.kernels import FASTMATH, fixed_order_mean
+from systems.core.pairs import PairData
+from systems.dfsph_kernels import (_correct, _correct_phases, _source, _source_phases,
+                                   compute_factors, compute_factors_phases)
 from systems.integrate import predict_velocity
 
 
@@ -66,8 +68,15 @@ class DFSPH:
     iterations: int = 0                 # of the last pressure solve
     divergence_iterations_used: int = 0
     density_error_pct: float = 0.0      # mean predicted density error after the last solve
+    # the factor pass keeps each pair's ∇W for every iteration of both solves
+    # (systems/dfsph_kernels.py): time for memory, dim values a pair in the body's float type
+    pair_data: bool = True
+    # "fluid" and "walls" → PairData, and "rows": how many the factor pass filled; scratch a
+    # snapshot leaves out
+    pair_data_scratch: dict = field(default_factory=dict)
 
-    OPTIONS = ("tolerance", "max_iterations", "divergence_tolerance", "divergence_iterations")
+    OPTIONS = ("tolerance", "max_iterations", "divergence_tolerance", "divergence_iterations",
+               "pair_data")
     # CFL on √(2 g H) + |v|max, not |v|max alone: measured here, a 1 m pool at 2 cm spacing
     # taking 1/120 s steps at rest went unstable within a second
     signal_speed_limited = True
@@ -87,7 +96,24 @@ class DFSPH:
         for key in ("max_iterations", "divergence_iterations"):
             if key in options:
                 setattr(s, key, checks.integer(key, options[key], minimum=1))
+        if "pair_data" in options:
+            s.pair_data = checks.boolean("pair_data", options["pair_data"])
         return s
+
+    def pair_arrays(self, nbrs=None, bnbrs=None, n=0, dtype=None):
+        """(stored, fluid pairs, wall pairs) as the kernels take them; with the lists, sized
+        for them first (the factor pass fills them), else as last filled."""
+        fluid = self.pair_data_scratch.setdefault("fluid", PairData())
+        walls = self.pair_data_scratch.setdefault("walls", PairData())
+        stored = self.pair_data
+        if stored and nbrs is not None:
+            dim = self.v_star.shape[1]
+            fluid.fit(nbrs.count, n, dim, dtype)
+            walls.fit(bnbrs.count, n, dim, dtype)
+            self.pair_data_scratch["rows"] = n
+        # pair data of other rows (none filled yet: a restored snapshot) is not read
+        stored = stored and self.pair_data_scratch.get("rows") == n
+        return stored, (fluid.start, fluid.values), (walls.start, walls.values)
 
     def fit(self, capacity, dim):
         """Scratch arrays of at least ``capacity`` rows (grown, never shrunk)."""
@@ -114,9 +140,10 @@ class DFSPHDivergence(esper.Processor):
                   control) in esper.get_components(*self.requires):
             s.fit(fluid.capacity, pos.data.shape[1])
             phases = _phases(ent)
+            pairs = s.pair_arrays(nbrs, bnbrs, fluid.count, pos.data.dtype)
             args = (pos.data, mass.data, fluid.count, nbrs.index, nbrs.count, boundary.position,
                     boundary.volume, bnbrs.index, bnbrs.count, kernel.h, kernel.spiky_grad,
-                    material.rest_density)
+                    *pairs, material.rest_density)
             if phases is None:
                 compute_factors(*args, rho.data, s.factor)
             else:
@@ -144,9 +171,11 @@ class DFSPHPressure(esper.Processor):
             if dt <= 0.0:
                 continue
             predict_velocity(vel.data, acc.data, gravity.vector, n, dt, s.v_star)
+            # positions have not moved since the factor pass: its pair data holds
             s.iterations = solve(pos.data, mass.data, n, nbrs.index, nbrs.count, boundary.position,
                                  boundary.volume, bnbrs.index, bnbrs.count, kernel.h,
-                                 kernel.spiky_grad, material.rest_density, rho.data, s.factor,
+                                 kernel.spiky_grad, *s.pair_arrays(n=n), material.rest_density,
+                                 rho.data, s.factor,
                                  s.v_star, dt, 1, s.tolerance, s.min_iterations,
                                  s.max_iterations, s.kappa, s.kappa_sum, s.error, warm.data,
                                  material.rest_density * control.correction_speed / kernel.h
@@ -163,210 +192,14 @@ def _phases(ent):
     return None if phase is None else (phase.data, phase.rest_density)
 
 
-# The one- and several-material kernels below share their loops' pieces (inline, so each
-# compiles to the operations written out, in the same order).
-@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
-def add_wall_gradients(pos, i, b_pos, b_volume, b_index, b_count, h, c_grad, density, scale,
-                       ax, ay, az):
-    """(ax, ay, az) + Σ_b density·V_b·scale ∇Wᵢ_b, the product taken in that order (the walls
-    count as fluid of ``density``; 1.0 and 1.0 sum V_b ∇W alone)."""
-    for k in range(b_count[i]):
-        b = b_index[i, k]
-        gx, gy, gz = spiky_gradient(pos, i, b_pos, b, h, c_grad)
-        ax, ay, az = add_weighted(density * b_volume[b] * scale, gx, gy, gz, ax, ay, az)
-    return ax, ay, az
-
-
-@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
-def pair_divergence(pos, vel, i, j, h, c_grad):
-    """(vᵢ − vⱼ)·∇Wᵢⱼ."""
-    gx, gy, gz = spiky_gradient(pos, i, pos, j, h, c_grad)
-    dv = (vel[i, 0] - vel[j, 0]) * gx + (vel[i, 1] - vel[j, 1]) * gy
-    if pos.shape[1] == 3:
-        dv += (vel[i, 2] - vel[j, 2]) * gz
-    return dv
-
-
-@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
-def add_wall_divergence(pos, vel, i, b_pos, b_volume, b_index, b_count, h, c_grad, density,
-                        div, b_vel, moving):
-    """div + Σ_b density·V_b (vᵢ − v_b)·∇Wᵢ_b (1.0 sums V_b (vᵢ − v_b)·∇W alone); v_b = 0
-    unless ``moving`` (then ``b_vel`` holds it: floating bodies)."""
-    for k in range(b_count[i]):
-        b = b_index[i, k]
-        gx, gy, gz = spiky_gradient(pos, i, b_pos, b, h, c_grad)
-        vx = vel[i, 0]
-        vy = vel[i, 1]
-        if moving:
-            vx -= b_vel[b, 0]
-            vy -= b_vel[b, 1]
-        dv = vx * gx + vy * gy
-        if pos.shape[1] == 3:
-            vz = vel[i, 2]
-            if moving:
-                vz -= b_vel[b, 2]
-            dv += vz * gz
-        div += density * b_volume[b] * dv
-    return div
-
-
-@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
-def store_source(i, rho_i, div, rest, rate, dt, density_mode, factor, kappa, error):
-    """The error (density: ρ* − ρ0; divergence: Dρ/Dt · dt), clamped to [0, rate·dt], in units
-    of ``rest``, and the κ that removes it."""
-    if density_mode == 1:
-        e = min(max(rho_i + dt * div - rest, 0.0), rate * dt)   # ρ* − ρ0
-    else:
-        e = min(max(div, 0.0), rate) * dt                        # Dρ/Dt · dt
-    kappa[i] = e / (dt * dt) * factor[i]
-    error[i] = e / rest
-
-
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
-def compute_factors(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad,
-                    rest_density, rho, factor):
-    dim = pos.shape[1]
-    for i in numba.prange(n):
-        sx = 0.0
-        sy = 0.0
-        sz = 0.0
-        squares = 0.0
-        for k in range(count[i]):
-            j = index[i, k]
-            gx, gy, gz = spiky_gradient(pos, i, pos, j, h, c_grad)
-            sx += mass[j] * gx
-            sy += mass[j] * gy
-            sz += mass[j] * gz
-            squares += mass[j] * mass[j] * (gx * gx + gy * gy + gz * gz)
-        sx, sy, sz = add_wall_gradients(pos, i, b_pos, b_volume, b_index, b_count, h, c_grad,
-                                        rest_density, 1.0, sx, sy, sz)
-        denominator = squared_norm(sx, sy, sz, dim) + squares
-        factor[i] = rho[i] / denominator if denominator > 1e-9 else 0.0
-
-
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
-def _source(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad,
-            rest_density, rho, factor, vel, dt, density_mode, max_rate, kappa, error, b_vel,
-            moving):
-    """Per particle: the error to remove (density: max(ρ* − ρ0, 0); divergence:
-    max(Dρ/Dt, 0)·dt) in units of ρ0, and the κ that removes it. One iteration removes at most
-    ``max_rate``·dt, ρ0 c/(h · max iterations), so that all iterations of a step together
-    correct no faster than sound at StepControl.correction_speed (the warm start is not
-    capped): a tiny step cannot "fix" a large compression at once (measured: 6000 m/s)."""
-    for i in numba.prange(n):
-        div = 0.0
-        for k in range(count[i]):
-            j = index[i, k]
-            div += mass[j] * pair_divergence(pos, vel, i, j, h, c_grad)
-        div = add_wall_divergence(pos, vel, i, b_pos, b_volume, b_index, b_count, h, c_grad,
-                                  rest_density, div, b_vel, moving)
-        store_source(i, rho[i], div, rest_density, max_rate, dt, density_mode, factor, kappa,
-                     error)
-
-
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
-def _correct(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad,
-             rest_density, rho, kappa, vel, dt):
-    """vᵢ −= dt [Σⱼ mⱼ (κᵢ/ρᵢ + κⱼ/ρⱼ) ∇Wᵢⱼ + Σ_b ρ0 V_b κᵢ/ρᵢ ∇Wᵢ_b]. Gather form: reads κ,
-    writes only row i (velocities of neighbours are not read)."""
-    dim = pos.shape[1]
-    for i in numba.prange(n):
-        ki = kappa[i] / rho[i]
-        ax = 0.0
-        ay = 0.0
-        az = 0.0
-        for k in range(count[i]):
-            j = index[i, k]
-            gx, gy, gz = spiky_gradient(pos, i, pos, j, h, c_grad)
-            ax, ay, az = add_weighted(mass[j] * (ki + kappa[j] / rho[j]), gx, gy, gz, ax, ay, az)
-        ax, ay, az = add_wall_gradients(pos, i, b_pos, b_volume, b_index, b_count, h, c_grad,
-                                        rest_density, ki, ax, ay, az)
-        vel[i, 0] -= dt * ax
-        vel[i, 1] -= dt * ay
-        if dim == 3:
-            vel[i, 2] -= dt * az
-
-
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
-def compute_factors_phases(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h,
-                           c_grad, phase, rest_density, rho, factor):
-    """αᵢ of a body of several materials (module docstring)."""
-    dim = pos.shape[1]
-    for i in numba.prange(n):
-        m = mass[i]
-        sx = 0.0
-        sy = 0.0
-        sz = 0.0
-        squares = 0.0
-        for k in range(count[i]):
-            j = index[i, k]
-            gx, gy, gz = spiky_gradient(pos, i, pos, j, h, c_grad)
-            sx += gx
-            sy += gy
-            sz += gz
-            squares += (gx * gx + gy * gy + gz * gz) / mass[j]
-        bx, by, bz = add_wall_gradients(pos, i, b_pos, b_volume, b_index, b_count, h, c_grad,
-                                        1.0, 1.0, 0.0, 0.0, 0.0)
-        r0 = rest_density[phase[i]]
-        sx = m * sx + r0 * bx
-        sy = m * sy + r0 * by
-        sz = m * sz + r0 * bz
-        denominator = squared_norm(sx, sy, sz, dim) + m * m * m * squares
-        factor[i] = rho[i] / denominator if denominator > 1e-9 else 0.0
-
-
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
-def _source_phases(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad,
-                   phase, rest_density, rho, factor, vel, dt, density_mode, max_rate, kappa,
-                   error, b_vel, moving):
-    """``_source`` of a body of several materials: ρ0ᵢ per particle, Dρᵢ/Dt with mᵢ, and
-    ``max_rate`` per unit of rest density."""
-    for i in numba.prange(n):
-        div = 0.0
-        for k in range(count[i]):
-            div += pair_divergence(pos, vel, i, index[i, k], h, c_grad)
-        wall = add_wall_divergence(pos, vel, i, b_pos, b_volume, b_index, b_count, h, c_grad,
-                                   1.0, 0.0, b_vel, moving)
-        r0 = rest_density[phase[i]]
-        store_source(i, rho[i], mass[i] * div + r0 * wall, r0, max_rate * r0, dt, density_mode,
-                     factor, kappa, error)
-
-
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
-def _correct_phases(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad,
-                    phase, rest_density, rho, kappa, vel, dt):
-    """vᵢ −= dt [(1/mᵢ) Σⱼ (tᵢ + tⱼ) ∇Wᵢⱼ + ρ0ᵢ κᵢ/ρᵢ Σ_b V_b ∇Wᵢ_b], tᵢ = κᵢ mᵢ²/ρᵢ (Solenthaler &
-    Pajarola's pressure force). Gather form, as ``_correct``."""
-    dim = pos.shape[1]
-    for i in numba.prange(n):
-        m = mass[i]
-        t_i = kappa[i] * m * m / rho[i]
-        ax = 0.0
-        ay = 0.0
-        az = 0.0
-        for k in range(count[i]):
-            j = index[i, k]
-            gx, gy, gz = spiky_gradient(pos, i, pos, j, h, c_grad)
-            w = t_i + kappa[j] * mass[j] * mass[j] / rho[j]
-            ax, ay, az = add_weighted(w, gx, gy, gz, ax, ay, az)
-        bx, by, bz = add_wall_gradients(pos, i, b_pos, b_volume, b_index, b_count, h, c_grad,
-                                        1.0, 1.0, 0.0, 0.0, 0.0)
-        wall = rest_density[phase[i]] * kappa[i] / rho[i]
-        inv_m = 1.0 / m
-        vel[i, 0] -= dt * (inv_m * ax + wall * bx)
-        vel[i, 1] -= dt * (inv_m * ay + wall * by)
-        if dim == 3:
-            vel[i, 2] -= dt * (inv_m * az + wall * bz)
-
-
 @numba.njit(parallel=True, cache=True)
 def _accumulate(kappa_sum, kappa, n):
     for i in numba.prange(n):
         kappa_sum[i] += kappa[i]
 
 
-def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad, rest_density,
-          rho, factor, vel, dt, density_mode, tolerance_pct, min_iterations,
+def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad, stored,
+          pairs, b_pairs, rest_density, rho, factor, vel, dt, density_mode, tolerance_pct, min_iterations,
           max_iterations, kappa, kappa_sum, error, warm, max_rate, phases=None,
           boundary_velocity=None):
     """Jacobi iterations on ``vel`` until the mean error ≤ tolerance (percent); returns the
@@ -387,8 +220,8 @@ def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_gr
     moving = boundary_velocity is not None
     b_vel = boundary_velocity if moving else b_pos[:0]
     source, correct = _source, _correct
-    args = (pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad, rest_density,
-            rho)
+    args = (pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad, stored,
+            pairs, b_pairs, rest_density, rho)
     if phases is not None:
         source, correct = _source_phases, _correct_phases
         args = args[:-2] + tuple(phases) + (rho,)

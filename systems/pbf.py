@@ -53,9 +53,11 @@ from systems.core.components import (Acceleration, BoundaryNeighbours, BoundaryP
                                Material, Phase, Position, Pressure, StepControl, Velocity)
 from systems.core.grid import gather_rows, scatter_rows, sort_by_cell
 from systems.neighbour_grid import fill_lists
-from systems.core.kernels import (FASTMATH, add_weighted, density_w, density_w_between,
-                            fixed_order_mean, spiky_gradient, squared_norm)
+from systems.core.kernels import FASTMATH, density_w, fixed_order_mean
 from systems.core.lattice import lattice_sites, lattice_kernel_sum
+from systems.core.pairs import PairData
+from systems.pbf_kernels import (apply_corrections, apply_corrections_phases, constraint_lambdas,
+                                 constraint_lambdas_phases)
 
 
 CORRECTION_CAP = 0.1     # largest Δx per iteration, in kernel radii
@@ -71,6 +73,15 @@ class PBF:
     # sinking onto the floor went back up at 6 m/s). ε × (dt_ref/dt)², dt_ref the longest substep
     # of about the last stiffness_memory s, keeps it from jumping (XPBD's α/dt², Macklin 2016)
     stiffness_memory: float = 0.2      # s; 0 turns it off
+    # the λ pass keeps each pair's ∇W and s_corr for the correction pass (systems/pbf_kernels.py):
+    # time for memory, (dim + 1) values a fluid pair and dim a wall pair in the body's float type
+    pair_data: bool = True
+    # Chebyshev semi-iteration (Wang 2015): the Jacobi error's spectral radius ρ it assumes;
+    # 0 is plain Jacobi. The fast preset's 3 iterations at ρ = 0.8 beat 4 plain ones (presets)
+    chebyshev: float = 0.0
+    omega: float = 1.0              # the last iteration's ω
+    # "fluid" and "walls" → PairData: scratch a snapshot leaves out (refilled every iteration)
+    pair_data_scratch: dict = field(default_factory=dict)
     reference_dt: float = 0.0
     lam: np.ndarray = field(default_factory=lambda: np.zeros(0))
     lam_sum: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -87,7 +98,8 @@ class PBF:
     # wall seconds and particle-passes of each kind of pass since the last read (benchmarks)
     pass_seconds: dict = field(default_factory=dict)
 
-    OPTIONS = ("iterations", "relaxation", "tensile_k", "stiffness_memory")
+    OPTIONS = ("iterations", "relaxation", "tensile_k", "stiffness_memory", "pair_data",
+               "chebyshev")
 
     @classmethod
     def from_options(cls, **options):
@@ -98,6 +110,11 @@ class PBF:
         for key in ("relaxation", "tensile_k", "stiffness_memory"):
             if key in options:
                 setattr(s, key, checks.number(key, options[key], non_negative=True))
+        if "chebyshev" in options:   # ρ < 1, or ω grows past 2 and the iteration diverges
+            s.chebyshev = checks.number("chebyshev", options["chebyshev"], non_negative=True,
+                                        maximum=0.99)
+        if "pair_data" in options:
+            s.pair_data = checks.boolean("pair_data", options["pair_data"])
         return s
 
     def fit(self, capacity, dim, dtype, phases):
@@ -118,6 +135,19 @@ class PBF:
     def record(self, name, kind, seconds, particle_passes):
         total = self.pass_seconds.get(name, (kind, 0.0, 0))
         self.pass_seconds[name] = (kind, total[1] + seconds, total[2] + particle_passes)
+
+    def chebyshev_omega(self, k):
+        """Wang 2015's ω for iteration k (eq. 12, delay S = 1: a delay of 2 measured worse):
+        1, then 2/(2 − ρ²), then 4/(4 − ρ² ω) each iteration. Iteration k moves each particle
+        to x⁽ᵏ⁻¹⁾ + ω (x̂⁽ᵏ⁺¹⁾ − x⁽ᵏ⁻¹⁾), x̂ the Jacobi step's result."""
+        rho = self.chebyshev
+        if rho <= 0.0 or k < 1:
+            self.omega = 1.0
+        elif k == 1:
+            self.omega = 2.0 / (2.0 - rho * rho)
+        else:
+            self.omega = 4.0 / (4.0 - rho * rho * self.omega)
+        return self.omega
 
     def stiffness_ratio(self, dt):
         """(dt_ref/dt)², dt_ref decaying as exp(−dt/memory), never below dt (exactly 1 while the
@@ -168,15 +198,24 @@ class PBFConstraints(esper.Processor):
             # in all no faster than StepControl.correction_speed
             cap = min(CORRECTION_CAP * h, control.correction_speed * dt / s.iterations)
             w_dq = density_w(kernel.density_code, (0.2 * h) ** 2, h, h * h)
-            args = (s.sorted_mass, n, nbrs.index, nbrs.count, boundary.position, boundary.volume,
-                    bnbrs.index, bnbrs.count, h, kernel.density_code, kernel.density_constant,
-                    kernel.spiky_grad, material.rest_density)
+            stored = s.pair_data
+            pairs = s.pair_data_scratch.setdefault("fluid", PairData())
+            wall_pairs = s.pair_data_scratch.setdefault("walls", PairData())
+            if stored:
+                dim = pos.data.shape[1]
+                pairs.fit(nbrs.count, n, dim + 1, pos.data.dtype)
+                wall_pairs.fit(bnbrs.count, n, dim, pos.data.dtype)
+            walls = (boundary.position, boundary.volume, bnbrs.index, bnbrs.count)
+            args = (s.sorted_mass, n, nbrs.index, nbrs.count, walls, h, kernel.density_code,
+                    kernel.density_constant, kernel.spiky_grad, material.rest_density)
             tables = None
             lambdas, corrections = constraint_lambdas, apply_corrections
             if phase is not None:
                 args = args + (s.sorted_phase, phase.rest_density)
                 tables = (s.sorted_phase, phase.rest_density)
                 lambdas, corrections = constraint_lambdas_phases, apply_corrections_phases
+            args = args + (w_dq, s.tensile_k / s.stiffness_scale, stored,
+                           (pairs.start, pairs.values), (wall_pairs.start, wall_pairs.values))
             t1 = time.perf_counter()
             s.record("pbf: predict + grid on x*", "grid", t1 - t0, n)
             x, moved = s.sorted_x, s.moved_x
@@ -185,8 +224,8 @@ class PBFConstraints(esper.Processor):
                 lambdas(x, *args, eps, s.lam, s.lam_sum, s.rho_star, k == 0)
                 t2 = time.perf_counter()
                 # Jacobi: every Δx from the same x, the moved positions into the other buffer
-                corrections(x, *args, s.lam, s.tensile_k / s.stiffness_scale, w_dq, domain.lo,
-                            domain.hi, cap, moved)
+                omega = s.chebyshev_omega(k)
+                corrections(x, *args, s.lam, domain.lo, domain.hi, cap, omega, moved)
                 x, moved = moved, x
                 t3 = time.perf_counter()
                 s.record("pbf: density + constraint gradients", "force", t2 - t1, n)
@@ -228,44 +267,6 @@ def predicted(pos, vel, a, gravity, i, d, dt, lo, hi):
     return min(max(x, lo[d]), hi[d])
 
 
-# The one- and several-material kernels below share their loops' pieces (inline, so each
-# compiles to the operations written out, in the same order).
-@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
-def add_wall_terms(x, i, b_pos, b_volume, b_index, b_count, h, h2, code, c_grad, gx, gy, gz):
-    """The walls' Σ_b V_b W (un-normalised) and (gx, gy, gz) + Σ_b V_b ∇Wᵢ_b."""
-    wall = 0.0
-    for k in range(b_count[i]):
-        b = b_index[i, k]
-        wall += b_volume[b] * density_w_between(x, i, b_pos, b, code, h, h2)
-        ux, uy, uz = spiky_gradient(x, i, b_pos, b, h, c_grad)
-        gx, gy, gz = add_weighted(b_volume[b], ux, uy, uz, gx, gy, gz)
-    return wall, gx, gy, gz
-
-
-@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
-def store_lambda(i, c, grad2, eps, lam, lam_sum, first):
-    """λᵢ = −Cᵢ / (Σ|∇C|² + ε), and its running sum over the iterations."""
-    lam[i] = -c / (grad2 + eps)
-    lam_sum[i] = lam[i] if first else lam_sum[i] + lam[i]
-
-
-@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
-def tensile_term(x, i, j, code, h, h2, w_dq, tensile_k):
-    """s_corr = −k (W(rᵢⱼ)/W(Δq))⁴ (without the 1/D0, folded into ``tensile_k``)."""
-    ratio = density_w_between(x, i, x, j, code, h, h2) / w_dq
-    return -tensile_k * ratio * ratio * ratio * ratio
-
-
-@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
-def add_wall_corrections(x, i, b_pos, b_volume, b_index, b_count, h, c_grad, lam_i, ax, ay, az):
-    """(ax, ay, az) + Σ_b V_b λᵢ ∇Wᵢ_b."""
-    for k in range(b_count[i]):
-        b = b_index[i, k]
-        ux, uy, uz = spiky_gradient(x, i, b_pos, b, h, c_grad)
-        ax, ay, az = add_weighted(b_volume[b] * lam_i, ux, uy, uz, ax, ay, az)
-    return ax, ay, az
-
-
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
 def land_on(x_star, prediction, acc, n, dt):
     """aᵢ += (x*ᵢ − x_startᵢ)/dt²: Integrate then lands on the corrected x*. x_start, the
@@ -278,73 +279,6 @@ def land_on(x_star, prediction, acc, n, dt):
             # rounded to the body's float type, as predict_positions stored it
             x_start = x_star.dtype.type(predicted(pos, vel, a, gravity, i, d, dt_predict, lo, hi))
             acc[i, d] = a + (x_star[i, d] - x_start) / (dt * dt)
-
-
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
-def constraint_lambdas(x, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, code,
-                       c_density, c_grad, rest_density, eps, lam, lam_sum, rho_star, first):
-    h2 = h * h
-    dim = x.shape[1]
-    inv_rho0 = 1.0 / rest_density
-    for i in numba.prange(n):
-        # density and constraint gradients in one pass over the lists: using the Density
-        # system's summation as a separate pass was measured 10–15 % slower per substep
-        rho = 0.0
-        gx = 0.0
-        gy = 0.0
-        gz = 0.0
-        squares = 0.0
-        for k in range(count[i]):
-            j = index[i, k]
-            rho += mass[j] * density_w_between(x, i, x, j, code, h, h2)
-            ux, uy, uz = spiky_gradient(x, i, x, j, h, c_grad)
-            w = mass[j] * inv_rho0
-            gx += w * ux
-            gy += w * uy
-            gz += w * uz
-            squares += w * w * (ux * ux + uy * uy + uz * uz)
-        wall, gx, gy, gz = add_wall_terms(x, i, b_pos, b_volume, b_index, b_count, h, h2,
-                                          code, c_grad, gx, gy, gz)
-        rho = c_density * (rho + rest_density * wall)
-        rho_star[i] = rho
-        c = max(rho * inv_rho0 - 1.0, 0.0)
-        store_lambda(i, c, squared_norm(gx, gy, gz, dim) + squares, eps, lam, lam_sum, first)
-
-
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
-def apply_corrections(x, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, code,
-                      c_density, c_grad, rest_density, lam, tensile_k, w_dq, lo, hi, cap, out):
-    """outᵢ = x*ᵢ + Δxᵢ. Jacobi: every Δx from the same x*, so the moved rows go to another
-    array (``out``), one loop, nothing allocated."""
-    h2 = h * h
-    inv_rho0 = 1.0 / rest_density
-    limit2 = cap * cap
-    for i in numba.prange(n):
-        ax = 0.0
-        ay = 0.0
-        az = 0.0
-        for k in range(count[i]):
-            j = index[i, k]
-            s_corr = tensile_term(x, i, j, code, h, h2, w_dq, tensile_k)
-            ux, uy, uz = spiky_gradient(x, i, x, j, h, c_grad)
-            w = mass[j] * inv_rho0 * (lam[i] + lam[j] + s_corr)
-            ax, ay, az = add_weighted(w, ux, uy, uz, ax, ay, az)
-        ax, ay, az = add_wall_corrections(x, i, b_pos, b_volume, b_index, b_count, h, c_grad,
-                                          lam[i], ax, ay, az)
-        move(x, i, ax, ay, az, limit2, lo, hi, out)
-
-
-@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
-def move(x, i, ax, ay, az, limit2, lo, hi, out):
-    """outᵢ = xᵢ + Δx, Δx = (ax, ay, az) capped at length √limit2, clamped into [lo, hi]."""
-    d2 = ax * ax + ay * ay
-    if x.shape[1] == 3:
-        d2 += az * az
-    scale = math.sqrt(limit2 / d2) if d2 > limit2 else 1.0
-    out[i, 0] = min(max(x[i, 0] + scale * ax, lo[0]), hi[0])
-    out[i, 1] = min(max(x[i, 1] + scale * ay, lo[1]), hi[1])
-    if x.shape[1] == 3:
-        out[i, 2] = min(max(x[i, 2] + scale * az, lo[2]), hi[2])
 
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
@@ -385,66 +319,3 @@ def _finish_phases(x_star, prediction, lam_sum, rho_star, order, acc, rest_body,
         r0 = rest_density[phase[k]]
         pressure[i] = -lam_sum[k] * r * r * rest_body / (r0 * r0 * dt * dt)
         error[k] = max(r / r0 - 1.0, 0.0)
-
-
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
-def constraint_lambdas_phases(x, mass, n, index, count, b_pos, b_volume, b_index, b_count, h,
-                              code, c_density, c_grad, rest_body, phase, rest_density, eps, lam,
-                              lam_sum, rho_star, first):
-    """λᵢ of a body of several materials (module docstring); ``rest_body`` is ρ0 of the
-    body's own material, ``phase`` the sorted rows' materials."""
-    h2 = h * h
-    dim = x.shape[1]
-    for i in numba.prange(n):
-        r0 = rest_density[phase[i]]
-        volume = mass[i] / r0
-        number = 0.0
-        gx = 0.0
-        gy = 0.0
-        gz = 0.0
-        squares = 0.0
-        for k in range(count[i]):
-            j = index[i, k]
-            number += density_w_between(x, i, x, j, code, h, h2)
-            ux, uy, uz = spiky_gradient(x, i, x, j, h, c_grad)
-            gx += ux
-            gy += uy
-            gz += uz
-            squares += rest_body / rest_density[phase[j]] * (ux * ux + uy * uy + uz * uz)
-        wall, bx, by, bz = add_wall_terms(x, i, b_pos, b_volume, b_index, b_count, h, h2,
-                                          code, c_grad, 0.0, 0.0, 0.0)
-        rho = c_density * (mass[i] * number + r0 * wall)
-        rho_star[i] = rho
-        c = max(rho / r0 - 1.0, 0.0)
-        gx = volume * gx + bx
-        gy = volume * gy + by
-        gz = volume * gz + bz
-        grad2 = rest_body / r0 * squared_norm(gx, gy, gz, dim) + volume * volume * squares
-        store_lambda(i, c, grad2, eps, lam, lam_sum, first)
-
-
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
-def apply_corrections_phases(x, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, code,
-                             c_density, c_grad, rest_body, phase, rest_density, lam, tensile_k,
-                             w_dq, lo, hi, cap, out):
-    """outᵢ = x*ᵢ + Δxᵢ of a body of several materials (module docstring); Jacobi, as
-    ``apply_corrections``."""
-    h2 = h * h
-    limit2 = cap * cap
-    for i in numba.prange(n):
-        r0 = rest_density[phase[i]]
-        v_i = mass[i] / r0
-        ax = 0.0
-        ay = 0.0
-        az = 0.0
-        for k in range(count[i]):
-            j = index[i, k]
-            s_corr = tensile_term(x, i, j, code, h, h2, w_dq, tensile_k)
-            ux, uy, uz = spiky_gradient(x, i, x, j, h, c_grad)
-            v_j = mass[j] / rest_density[phase[j]]
-            w = lam[i] * v_i + lam[j] * v_j + s_corr * 0.5 * (v_i + v_j)
-            ax, ay, az = add_weighted(w, ux, uy, uz, ax, ay, az)
-        ax, ay, az = add_wall_corrections(x, i, b_pos, b_volume, b_index, b_count, h, c_grad,
-                                          lam[i], ax, ay, az)
-        weight = rest_body / r0
-        move(x, i, weight * ax, weight * ay, weight * az, limit2, lo, hi, out)

@@ -247,10 +247,14 @@ BEFORE = {
     "wcsph": (lambda: scenes.dam_break(spacing=0.1, solver="wcsph"), {"f1c3071be8cf4ad1"}),
     "dfsph": (lambda: scenes.dam_break(spacing=0.1, solver="dfsph"), {"e2830f12485a084f"}),
     "pbf": (lambda: scenes.dam_break(spacing=0.1, solver="pbf"), {"cc1c1b9cbb456563"}),
-    "dfsph32": (lambda: scenes.dam_break(spacing=0.1, solver="dfsph", dtype="float32"),
+    # float32 pair data rounds each ∇W once (systems/dfsph_kernels.py): these two compute
+    # their gradients in every pass, as then (tests/test_pair_data.py: float64 is unchanged)
+    "dfsph32": (lambda: scenes.dam_break(spacing=0.1, solver="dfsph", dtype="float32",
+                                         solver_options=dict(pair_data=False)),
                 {"f7cccff0dc3ae0d4"}),
     "honey": (lambda: scenes.build("honey", spacing=0.06), {"b5b0f5b2649e8d7e"}),
-    "fountain32": (lambda: scenes.build("fountain", spacing=0.08, dtype="float32"),
+    "fountain32": (lambda: scenes.build("fountain", spacing=0.08, dtype="float32",
+                                        solver_options=dict(pair_data=False)),
                    {"673d98da7ee63b28"}),
 }
 

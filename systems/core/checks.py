@@ -80,3 +80,10 @@ def known_options(owner, options, known):
     unknown = set(options) - set(known)
     if unknown:
         raise ValueError(f"unknown {owner} option(s) {sorted(unknown)}; known: {list(known)}")
+
+
+def boolean(name, value):
+    """``value`` as a bool; anything but True or False (numpy's included) raises, naming ``name``."""
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    raise TypeError(f"{name} must be True or False, got {value!r}")
