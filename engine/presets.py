@@ -35,7 +35,7 @@ PRESETS = {
     # stirred: mean compression 4.7 → 3.0 %; the same pool still (6,000, 3 s): 5.2 → 2.9 %,
     # rest jitter 0.11 → 0.05 m/s, volume −4.6 → −2.5 %; dam break's fastest particle 15 → 13 m/s
     "fast": dict(solver="pbf", cfl=0.5, max_dt=1.0 / 120.0, max_substeps=4,
-                 solver_options=dict(iterations=4, relaxation=0.15)),
+                 solver_options=dict(iterations=3, relaxation=0.15, chebyshev=0.8)),
     "balanced": dict(solver="dfsph", cfl=0.4, max_dt=1.0 / 120.0, max_substeps=40,
                      solver_options=dict(tolerance=1.0, divergence_tolerance=1.0)),
     "accurate": dict(solver="dfsph", cfl=0.2, max_dt=1.0 / 240.0, max_substeps=400,

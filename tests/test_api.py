@@ -41,7 +41,9 @@ def test_the_default_is_the_game_preset_and_a_named_solver_keeps_its_own_default
     sim = Simulation()
     assert (sim.preset, sim.solver) == (presets.DEFAULT_PRESET, "pbf") == ("fast", "pbf")
     assert (sim.cfl, sim.max_substeps) == (0.5, 4)
-    assert sim.solver_settings.iterations == 4
+    assert (sim.solver_settings.iterations, sim.solver_settings.chebyshev) == (3, 0.8)
+    assert (Simulation(solver="pbf").solver_settings.iterations,
+            Simulation(solver="pbf").solver_settings.chebyshev) == (4, 0.0)
     dfsph = Simulation(solver="dfsph")          # not the fast preset's, nor balanced's
     assert dfsph.preset is None
     assert (dfsph.cfl, dfsph.max_substeps) == (presets.SOLVER_DEFAULTS["dfsph"]["cfl"],

@@ -115,6 +115,36 @@ def test_pbf_softens_when_the_substep_shrinks_and_forgets_it_over_its_memory():
     assert [off.stiffness_ratio(dt) for dt in (0.02, 0.005)] == [1.0, 1.0]
 
 
+def test_pbf_chebyshev_weights_follow_wang_2015_and_one_is_plain_jacobi():
+    from systems.pbf import PBF
+    s = PBF(chebyshev=0.8)
+    omegas = [s.chebyshev_omega(k) for k in range(4)]
+    w2 = 2.0 / (2.0 - 0.64)
+    w3 = 4.0 / (4.0 - 0.64 * w2)
+    assert omegas == pytest.approx([1.0, w2, w3, 4.0 / (4.0 - 0.64 * w3)], rel=1e-14)
+    assert [PBF().chebyshev_omega(k) for k in range(4)] == [1.0] * 4
+    for value in (1.0, -0.1):
+        with pytest.raises(ValueError, match="chebyshev"):
+            Simulation(solver="pbf", solver_options=dict(chebyshev=value))
+
+
+def test_pbf_chebyshev_leaves_the_stirred_pool_less_compressed_at_the_same_iterations():
+    """The fast preset's reason for Chebyshev (engine/presets.py): 3 iterations at ρ = 0.8
+    hold the stirred pool below 4 plain ones' compression, 3 plain ones well above it."""
+    def compression(**options):
+        sim = scenes.pool(particles=2000, solver_options=dict(options, relaxation=0.15))
+        errors = []
+        for k in range(90):
+            sim.step(1 / 60)
+            assert np.all(np.abs(sim.velocities) < 5.0)        # the stirrer sweeps at 2 m/s
+            if k >= 30 and k % 10 == 0:
+                errors.append(measures.compression_pct(measures.densities_now(sim), 1000.0)[0])
+        return np.mean(errors)
+    chebyshev = compression(iterations=3, chebyshev=0.8)
+    assert chebyshev < compression(iterations=4, chebyshev=0.0)
+    assert chebyshev < 0.8 * compression(iterations=3, chebyshev=0.0)
+
+
 def brute_force_density(sim):
     pos, m = sim.positions, sim.masses
     k = constants(sim.h, sim.dim)
