@@ -69,6 +69,9 @@ def parse_args(argv=None):
     p.add_argument("--snapshot", action="store_true",
                    help="what snapshot, restore, save and load cost at 20,000 and 100,000 "
                    "particles (demo/bench_snapshot.py)")
+    p.add_argument("--pair-passes", action="store_true",
+                   help="DFSPH's passes over stored pair data beside the cached-pass probe "
+                   "(demo/bench_passes.py; 20,000 particles, 5 alternated runs, ~2 min)")
     p.add_argument("--bodies", action="store_true",
                    help="floating boxes of density 250, 500, 2000 moved by Flot and by pymunk "
                    "(once a frame, each substep): draught, bobbing, tilt (demo/bench_bodies.py)")
@@ -296,6 +299,12 @@ def main(argv=None):
         rows = snapshot_costs(out=None if args.json else _print_now)
         if args.json:
             print(json.dumps(rows))
+        return
+    if args.pair_passes:
+        from demo.bench_passes import run as pair_passes
+        summary = pair_passes(out=(lambda line: None) if args.json else _print_now)
+        if args.json:
+            print(json.dumps(summary))
         return
     if args.bodies:
         from demo.bench_bodies import run as bodies_table, run_3d

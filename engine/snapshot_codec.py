@@ -44,7 +44,7 @@ CACHES = {("systems.core.components:CellGrid", "spares"),
           ("systems.core.components:Domain", "_inner"),
           ("systems.viscosity_implicit:ImplicitViscosity", "scratch"),
           ("systems.pbf:PBF", "pass_seconds"), ("systems.pbf:PBF", "pair_data_scratch"),
-          ("systems.dfsph:DFSPH", "pair_data_scratch")}
+          ("systems.dfsph:DFSPH", "pair_data_scratch"), ("systems.dfsph:DFSPH", "pass_seconds")}
 _CLASSES: dict[str, type] = {}
 
 

@@ -30,6 +30,7 @@ constraints with each particle's own ρ0ᵢ, ρᵢ = mᵢ δᵢ + walls and Sole
 single-material ones above when the masses are equal. Pair corrections stay equal and
 opposite (momentum is conserved); a uniform κ pushes nowhere at an interface.
 """
+import time
 from dataclasses import dataclass, field
 
 import esper
@@ -42,6 +43,7 @@ from systems.core.components import (Acceleration, BoundaryNeighbours, BoundaryP
                                ParticleArray, Phase, Position, Pressure, StepControl, Velocity)
 from systems.core.kernels import FASTMATH, fixed_order_mean
 from systems.core.pairs import PairData
+from systems.core.runtime import record_pass
 from systems.dfsph_kernels import (_correct, _correct_phases, _source, _source_phases,
                                    compute_factors, compute_factors_phases)
 from systems.integrate import predict_velocity
@@ -74,6 +76,8 @@ class DFSPH:
     # "fluid" and "walls" → PairData, and "rows": how many the factor pass filled; scratch a
     # snapshot leaves out
     pair_data_scratch: dict = field(default_factory=dict)
+    # wall seconds and particle-passes of each kind of pass since the last read (benchmarks)
+    pass_seconds: dict = field(default_factory=dict)
 
     OPTIONS = ("tolerance", "max_iterations", "divergence_tolerance", "divergence_iterations",
                "pair_data")
@@ -99,6 +103,13 @@ class DFSPH:
         if "pair_data" in options:
             s.pair_data = checks.boolean("pair_data", options["pair_data"])
         return s
+
+    def record(self, name, kind, seconds, particle_passes):
+        record_pass(self.pass_seconds, name, kind, seconds, particle_passes)
+
+    def recorder(self, solve, n):
+        """``record`` for ``solve``: each pass under "dfsph: <solve> <pass>"."""
+        return lambda name, seconds: self.record(f"dfsph: {solve} {name}", "force", seconds, n)
 
     def pair_arrays(self, nbrs=None, bnbrs=None, n=0, dtype=None):
         """(stored, fluid pairs, wall pairs) as the kernels take them; with the lists, sized
@@ -144,10 +155,13 @@ class DFSPHDivergence(esper.Processor):
             args = (pos.data, mass.data, fluid.count, nbrs.index, nbrs.count, boundary.position,
                     boundary.volume, bnbrs.index, bnbrs.count, kernel.h, kernel.spiky_grad,
                     *pairs, material.rest_density)
+            t0 = time.perf_counter()
             if phases is None:
                 compute_factors(*args, rho.data, s.factor)
             else:
                 compute_factors_phases(*args[:-1], *phases, rho.data, s.factor)
+            s.record("dfsph: factors" + (" + pair data" if pairs[0] else ""), "force",
+                     time.perf_counter() - t0, fluid.count)
             max_rate = (material.rest_density * control.correction_speed / kernel.h
                         / s.divergence_iterations)
             if dt <= 0.0:
@@ -155,7 +169,8 @@ class DFSPHDivergence(esper.Processor):
             s.divergence_iterations_used = solve(
                 *args, rho.data, s.factor, vel.data, dt, 0, s.divergence_tolerance, 1,
                 s.divergence_iterations, s.kappa, s.kappa_sum, s.error, None, max_rate, phases,
-                boundary.velocity if boundary.moving else None)
+                boundary.velocity if boundary.moving else None,
+                s.recorder("divergence", fluid.count))
 
 
 class DFSPHPressure(esper.Processor):
@@ -180,7 +195,8 @@ class DFSPHPressure(esper.Processor):
                                  s.max_iterations, s.kappa, s.kappa_sum, s.error, warm.data,
                                  material.rest_density * control.correction_speed / kernel.h
                                  / s.max_iterations, _phases(ent),
-                                 boundary.velocity if boundary.moving else None)
+                                 boundary.velocity if boundary.moving else None,
+                                 s.recorder("density", n))
             s.density_error_pct = finish(vel.data, acc.data, gravity.vector, rho.data,
                                          s.kappa_sum, s.error, n, dt, s.v_star, p.data)
 
@@ -199,9 +215,9 @@ def _accumulate(kappa_sum, kappa, n):
 
 
 def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad, stored,
-          pairs, b_pairs, rest_density, rho, factor, vel, dt, density_mode, tolerance_pct, min_iterations,
-          max_iterations, kappa, kappa_sum, error, warm, max_rate, phases=None,
-          boundary_velocity=None):
+          pairs, b_pairs, rest_density, rho, factor, vel, dt, density_mode, tolerance_pct,
+          min_iterations, max_iterations, kappa, kappa_sum, error, warm, max_rate, phases=None,
+          boundary_velocity=None, record=None):
     """Jacobi iterations on ``vel`` until the mean error ≤ tolerance (percent); returns the
     number of iterations. ``kappa_sum`` collects κ over the iterations.
 
@@ -216,7 +232,8 @@ def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_gr
     ``phases`` (phase per particle, rest density per material) switches to the kernels of a
     body of several materials; ``max_rate`` is then read per unit of ``rest_density`` and
     applied to each particle's own ρ0. ``boundary_velocity`` (M, dim): the boundary particles'
-    velocities where they move (None: at rest)."""
+    velocities where they move (None: at rest). ``record(name, seconds)`` is given each
+    iteration pass's wall time (benchmarks)."""
     moving = boundary_velocity is not None
     b_vel = boundary_velocity if moving else b_pos[:0]
     source, correct = _source, _correct
@@ -234,12 +251,18 @@ def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_gr
         correct(*args, kappa, vel, dt)
     iterations = 0
     while iterations < max_iterations:
+        t0 = time.perf_counter()
         source(*args, factor, vel, dt, density_mode, max_rate, kappa, error, b_vel, moving)
+        t1 = time.perf_counter()
+        if record is not None:
+            record("error pass", t1 - t0)
         if iterations >= min_iterations and fixed_order_mean(error, n) <= tolerance:
             break
         correct(*args, kappa, vel, dt)
         _accumulate(kappa_sum, kappa, n)
         iterations += 1
+        if record is not None:
+            record("correction pass", time.perf_counter() - t1)
     if warm is not None:
         warm[:n] = kappa_sum[:n]
     return iterations

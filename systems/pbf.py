@@ -56,6 +56,7 @@ from systems.neighbour_grid import fill_lists
 from systems.core.kernels import FASTMATH, density_w, fixed_order_mean
 from systems.core.lattice import lattice_sites, lattice_kernel_sum
 from systems.core.pairs import PairData
+from systems.core.runtime import record_pass
 from systems.pbf_kernels import (apply_corrections, apply_corrections_phases, constraint_lambdas,
                                  constraint_lambdas_phases)
 
@@ -133,8 +134,7 @@ class PBF:
             self.sorted_phase = np.zeros(capacity, np.int32)
 
     def record(self, name, kind, seconds, particle_passes):
-        total = self.pass_seconds.get(name, (kind, 0.0, 0))
-        self.pass_seconds[name] = (kind, total[1] + seconds, total[2] + particle_passes)
+        record_pass(self.pass_seconds, name, kind, seconds, particle_passes)
 
     def chebyshev_omega(self, k):
         """Wang 2015's ω for iteration k (eq. 12, delay S = 1: a delay of 2 measured worse):

@@ -160,3 +160,11 @@ def threads() -> int:
 _env_threads = os.environ.get("FLOT_THREADS")
 if _env_threads:
     set_threads(int(_env_threads))
+
+
+def record_pass(pass_seconds: dict, name: str, kind: str, seconds: float,
+                particle_passes: int) -> None:
+    """Add one pass's wall time to a solver's ``pass_seconds`` (name → (the limit probe's kind
+    of pass, seconds, particle-passes)), which the benchmarks read and clear."""
+    total = pass_seconds.get(name, (kind, 0.0, 0))
+    pass_seconds[name] = (kind, total[1] + seconds, total[2] + particle_passes)
