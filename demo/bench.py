@@ -72,6 +72,9 @@ def parse_args(argv=None):
     p.add_argument("--pair-passes", action="store_true",
                    help="DFSPH's passes over stored pair data beside the cached-pass probe "
                    "(demo/bench_passes.py; 20,000 particles, 5 alternated runs, ~2 min)")
+    p.add_argument("--pbf-iterations", action="store_true",
+                   help="PBF's compression against iterations and Chebyshev ρ on the stirred "
+                   "pool (demo/bench_passes.py; --particles, default here 5,000; ~1 min)")
     p.add_argument("--bodies", action="store_true",
                    help="floating boxes of density 250, 500, 2000 moved by Flot and by pymunk "
                    "(once a frame, each substep): draught, bobbing, tilt (demo/bench_bodies.py)")
@@ -305,6 +308,13 @@ def main(argv=None):
         summary = pair_passes(out=(lambda line: None) if args.json else _print_now)
         if args.json:
             print(json.dumps(summary))
+        return
+    if args.pbf_iterations:
+        from demo.bench_passes import pbf_iterations
+        count = args.particles if any(a.startswith("--particles") for a in argv) else 5000
+        rows = pbf_iterations(count, out=(lambda line: None) if args.json else _print_now)
+        if args.json:
+            print(json.dumps(rows))
         return
     if args.bodies:
         from demo.bench_bodies import run as bodies_table, run_3d

@@ -6,6 +6,9 @@ tolerance, 0.25 s simulated after one warm-up frame, with pair data and without,
 probe's two passes at the same N (float64, its own lattice of about 10 pairs per particle),
 the three alternated ``runs`` times in one process: the machine's speed drifts between runs,
 so each figure is a median and each run of ours sits beside a run of the probe.
+
+``python -m demo.bench --pbf-iterations``: PBF's compression on the stirred pool against its
+iteration count and Chebyshev ρ (``pbf_iterations``).
 """
 import statistics
 import time
@@ -67,3 +70,33 @@ def run(particles=20000, seconds=0.25, runs=5, out=print):
         for pass_name, ns in s.get("passes", {}).items():
             out(f"    {pass_name}: {ns:.1f} ns per particle per pass")
     return summary
+
+
+# (iterations, Chebyshev ρ) of the PBF iterations table (docs/performance.md)
+PBF_SETTINGS = ((4, 0.0), (3, 0.0), (3, 0.5), (3, 0.7), (3, 0.75), (3, 0.8), (3, 0.85), (3, 0.9),
+                (2, 0.8), (4, 0.7), (4, 0.9))
+
+
+def pbf_iterations(particles=5000, frames=240, settings=PBF_SETTINGS, out=print):
+    """The stirred pool with the fast preset's other settings at each (iterations, ρ): mean
+    compression sampled every 10th frame after the 30th, and the fastest particle seen (the
+    stirrer sweeps at 2 m/s: far above that, the iteration diverged)."""
+    import numpy as np
+
+    from engine import measures, scenes
+    rows = []
+    for iterations, rho in settings:
+        sim = scenes.build("pool", particles=particles,
+                           solver_options=dict(iterations=iterations, chebyshev=rho))
+        errors, fastest = [], 0.0
+        for k in range(frames):
+            sim.step(1 / 60)
+            fastest = max(fastest, float(np.abs(sim.velocities).max()))
+            if k >= 30 and k % 10 == 0:
+                errors.append(measures.compression_pct(measures.densities_now(sim),
+                                                       sim.rest_density)[0])
+        rows.append(dict(particles=sim.count, iterations=iterations, chebyshev=rho,
+                         compression_pct=statistics.mean(errors), fastest=fastest))
+        out(f"{sim.count} particles, {iterations} iterations, chebyshev {rho}: mean "
+            f"compression {rows[-1]['compression_pct']:.2f} %, fastest particle {fastest:.2f} m/s")
+    return rows

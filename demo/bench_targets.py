@@ -27,7 +27,9 @@ import time
 from demo.probes import load_probe
 
 TARGETS = dict(frame_20k_ms=16.7, frame_50k_ms=33.3, density_error_pct=3.0, flatness=1.25,
-               probe_ratio=1.3, cold_s=10.0, warm_s=1.5, bytes_per_particle=256.0)
+               probe_ratio=1.3, cold_s=10.0, warm_s=1.5,
+               # with pair data on (issue #18: under 450; 249 without it)
+               bytes_per_particle=450.0)
 
 
 def _render_setup(sim, size=(1280, 720)):

@@ -47,8 +47,22 @@ def test_help_lists_every_mode():
                           text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     for flag in ("--scene", "--wait-policy", "--render", "--targets", "--quick", "--effects",
-                 "--drops", "--rows", "--json"):
+                 "--drops", "--rows", "--json", "--pair-passes", "--pbf-iterations"):
         assert flag in done.stdout, flag
+
+
+def test_the_pair_pass_and_pbf_iteration_benchmarks_run_and_report_every_pass():
+    from demo import bench_passes
+    summary = bench_passes.run(particles=400, seconds=0.02, runs=1, out=lambda line: None)
+    kept, computed = summary["with pair data"], summary["without"]
+    assert set(kept["passes"]) == {"factors + pair data", "divergence error pass",
+                                   "divergence correction pass", "density error pass",
+                                   "density correction pass"}
+    assert kept["substeps"] == computed["substeps"] > 0
+    assert all(ns > 0 for ns in kept["passes"].values())
+    (row,) = bench_passes.pbf_iterations(300, frames=40, settings=((3, 0.8),),
+                                         out=lambda line: None)
+    assert (row["iterations"], row["chebyshev"]) == (3, 0.8) and row["compression_pct"] >= 0
 
 
 def test_lamb_periods_and_the_measured_period_of_a_sine():
