@@ -45,6 +45,7 @@ from systems.core.components import (Acceleration, BoundaryNeighbours, BoundaryP
                                Fluid, FluidNeighbours, Gravity, Kernel, Mass, ParticleArray,
                                Phase, Position, Velocity)
 from systems.core.kernels import FASTMATH, separation, spiky_grad_factor
+from systems.core.pairs import PairData
 from systems.integrate import predict_velocity
 
 BLOCK = 256   # rows per partial sum of a dot product (fixed: sums must not follow the threads)
@@ -69,7 +70,19 @@ class ImplicitViscosity:
     iterations: int = 0
     residual: float = 0.0
     converged: bool = True
+    # the first matrix product of a solve keeps each pair's weight w (one value per pair, the
+    # body's float type) and the later ones read it back (systems/core/pairs.py)
+    pair_data: bool = True
     scratch: dict = field(default_factory=dict)
+
+    def pair_arrays(self, nbrs, bnbrs, n, dtype):
+        """(stored, fluid pairs, wall pairs) for ``solve``, sized for the lists."""
+        fluid = self.scratch.setdefault("pairs", PairData())
+        walls = self.scratch.setdefault("wall_pairs", PairData())
+        if self.pair_data:
+            fluid.fit(nbrs.count, n, 1, dtype)
+            walls.fit(bnbrs.count, n, 1, dtype)
+        return self.pair_data, (fluid.start, fluid.values), (walls.start, walls.values)
 
     def fit(self, capacity, dim):
         """Scratch arrays for ``capacity`` rows (grown, never shrunk): x, r, z, p, A·p, the
@@ -107,7 +120,8 @@ class ImplicitViscositySolve(esper.Processor):
                 kernel.spiky_grad, mu, dt, visc.tolerance,
                 visc.floor, visc.max_iterations, s["b"], s["x"], s["r"], s["z"], s["p"], s["ap"],
                 s["diag"], s["partial"], acc.data, gravity.vector, warm.data,
-                phase is not None, phases, pair_mu)
+                phase is not None, phases, pair_mu, *visc.pair_arrays(nbrs, bnbrs, fluid.count,
+                                                                      pos.data.dtype))
             visc.converged = visc.iterations < visc.max_iterations
 
 
@@ -123,6 +137,19 @@ def pair_weight(pos, i, other, j, h, c_grad):
 
 
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def pair_weight_kept(pos, i, other, j, h, c_grad, first, stored, values, slot):
+    """``pair_weight``; with ``stored`` the first product of the solve keeps w in values[slot]
+    and the later ones read it back, computing only the separation (no square root)."""
+    if stored and not first:
+        dx, dy, dz, _ = separation(pos, i, other, j)
+        return 1.0 * values[slot, 0], dx, dy, dz
+    w, dx, dy, dz = pair_weight(pos, i, other, j, h, c_grad)
+    if stored:
+        values[slot, 0] = w
+    return w, dx, dy, dz
+
+
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
 def accumulate(w, proj, dx, dy, dz, ox, oy, oz, d0, d1, d2):
     """One pair's share of A·vec (w·proj·x) and of the Jacobi diagonal (w·x²)."""
     return (ox + w * proj * dx, oy + w * proj * dy, oz + w * proj * dz,
@@ -130,12 +157,15 @@ def accumulate(w, proj, dx, dy, dz, ox, oy, oz, d0, d1, d2):
 
 
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
-def wall_rows(pos, i, vec, bpos, bvol, bindex, bcount, h, c_grad, cw, ox, oy, oz, d0, d1, d2):
+def wall_rows(pos, i, vec, bpos, bvol, bindex, bcount, h, c_grad, cw, ox, oy, oz, d0, d1, d2,
+              first, stored, b_pairs):
     """The no-slip walls' share of row i (boundary particles at rest, weight cw·V_b)."""
     dim = pos.shape[1]
+    base = b_pairs[0][i] if stored else 0
     for k in range(bcount[i]):
         j = bindex[i, k]
-        w, dx, dy, dz = pair_weight(pos, i, bpos, j, h, c_grad)
+        w, dx, dy, dz = pair_weight_kept(pos, i, bpos, j, h, c_grad, first, stored, b_pairs[1],
+                                         base + k)
         w *= cw * bvol[j]
         proj = dx * vec[i, 0] + dy * vec[i, 1]
         if dim == 3:
@@ -164,9 +194,10 @@ def write_row(i, m, vec, ox, oy, oz, d0, d1, d2, out, diag, want_diag, dot):
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
 def apply_matrix(pos, mass, rho, n, index, count, bpos, bvol, bindex, bcount, h, c_grad, coeff,
-                 vec, out, diag, want_diag, partial):
+                 vec, out, diag, want_diag, partial, stored, pairs, b_pairs):
     """out = A·vec with A = M + dt L (coeff = dt · 2(d+2) μ); also the Jacobi diagonal when
-    ``want_diag``; partial[b, 0] = Σ_{rows of block b} vec·out."""
+    ``want_diag`` (the solve's first product, which keeps the pair weights when ``stored``);
+    partial[b, 0] = Σ_{rows of block b} vec·out."""
     dim = pos.shape[1]
     blocks = (n + BLOCK - 1) // BLOCK
     for b in numba.prange(blocks):
@@ -179,11 +210,13 @@ def apply_matrix(pos, mass, rho, n, index, count, bpos, bvol, bindex, bcount, h,
             d1 = 0.0
             d2 = 0.0
             ci = coeff * mass[i] / rho[i]
+            base = pairs[0][i] if stored else 0
             for k in range(count[i]):
                 j = index[i, k]
                 if j == i:
                     continue
-                w, dx, dy, dz = pair_weight(pos, i, pos, j, h, c_grad)
+                w, dx, dy, dz = pair_weight_kept(pos, i, pos, j, h, c_grad, want_diag, stored,
+                                                 pairs[1], base + k)
                 w *= ci * mass[j] / rho[j]
                 proj = dx * (vec[i, 0] - vec[j, 0]) + dy * (vec[i, 1] - vec[j, 1])
                 if dim == 3:
@@ -191,14 +224,16 @@ def apply_matrix(pos, mass, rho, n, index, count, bpos, bvol, bindex, bcount, h,
                 ox, oy, oz, d0, d1, d2 = accumulate(w, proj, dx, dy, dz, ox, oy, oz, d0, d1, d2)
             # no-slip walls: still fluid at rest density
             ox, oy, oz, d0, d1, d2 = wall_rows(pos, i, vec, bpos, bvol, bindex, bcount, h,
-                                               c_grad, ci, ox, oy, oz, d0, d1, d2)
+                                               c_grad, ci, ox, oy, oz, d0, d1, d2, want_diag,
+                                               stored, b_pairs)
             dot = write_row(i, mass[i], vec, ox, oy, oz, d0, d1, d2, out, diag, want_diag, dot)
         partial[b, 0] = dot
 
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
 def apply_matrix_phases(pos, mass, rho, n, index, count, bpos, bvol, bindex, bcount, h, c_grad,
-                        coeff, phase, pair_mu, vec, out, diag, want_diag, partial):
+                        coeff, phase, pair_mu, vec, out, diag, want_diag, partial, stored, pairs,
+                        b_pairs):
     """``apply_matrix`` with μ per pair: coeff = dt · 2(d+2), times pair_mu[phase[i],
     phase[j]] for a pair and pair_mu[phase[i], phase[i]] (= μᵢ) for a wall."""
     dim = pos.shape[1]
@@ -214,11 +249,13 @@ def apply_matrix_phases(pos, mass, rho, n, index, count, bpos, bvol, bindex, bco
             d2 = 0.0
             a = phase[i]
             ci = coeff * mass[i] / rho[i]
+            base = pairs[0][i] if stored else 0
             for k in range(count[i]):
                 j = index[i, k]
                 if j == i:
                     continue
-                w, dx, dy, dz = pair_weight(pos, i, pos, j, h, c_grad)
+                w, dx, dy, dz = pair_weight_kept(pos, i, pos, j, h, c_grad, want_diag, stored,
+                                                 pairs[1], base + k)
                 w *= ci * pair_mu[a, phase[j]] * mass[j] / rho[j]
                 proj = dx * (vec[i, 0] - vec[j, 0]) + dy * (vec[i, 1] - vec[j, 1])
                 if dim == 3:
@@ -227,7 +264,8 @@ def apply_matrix_phases(pos, mass, rho, n, index, count, bpos, bvol, bindex, bco
             cw = ci * pair_mu[a, a]
             # no-slip walls: still fluid of i's material
             ox, oy, oz, d0, d1, d2 = wall_rows(pos, i, vec, bpos, bvol, bindex, bcount, h,
-                                               c_grad, cw, ox, oy, oz, d0, d1, d2)
+                                               c_grad, cw, ox, oy, oz, d0, d1, d2, want_diag,
+                                               stored, b_pairs)
             dot = write_row(i, mass[i], vec, ox, oy, oz, d0, d1, d2, out, diag, want_diag, dot)
         partial[b, 0] = dot
 
@@ -300,7 +338,7 @@ def block_sum(partial, n, column):
 @numba.njit(cache=True)
 def solve(pos, vel, mass, rho, n, index, count, bpos, bvol, bindex, bcount, h, c_grad, mu, dt,
           tolerance, floor, max_iterations, b, x, r, z, p, ap, diag, partial, acc, gravity,
-          warm, multi, phase, pair_mu):
+          warm, multi, phase, pair_mu, stored, pairs, b_pairs):
     """Preconditioned CG on (M + dt L) v = M v*, started from v* plus the particle's last
     viscous velocity change (``warm``, updated here). Returns (iterations, relative residual).
     ``multi``: μ per pair from ``pair_mu`` by each particle's ``phase`` (then ``mu`` is 1),
@@ -313,10 +351,11 @@ def solve(pos, vel, mass, rho, n, index, count, bpos, bvol, bindex, bcount, h, c
             x[i, d] = b[i, d] + warm[i, d]
     if multi:
         apply_matrix_phases(pos, mass, rho, n, index, count, bpos, bvol, bindex, bcount, h,
-                            c_grad, coeff, phase, pair_mu, x, ap, diag, True, partial)
+                            c_grad, coeff, phase, pair_mu, x, ap, diag, True, partial, stored, pairs,
+                            b_pairs)
     else:
         apply_matrix(pos, mass, rho, n, index, count, bpos, bvol, bindex, bcount, h, c_grad,
-                     coeff, x, ap, diag, True, partial)
+                     coeff, x, ap, diag, True, partial, stored, pairs, b_pairs)
     start(b, mass, n, ap, r, z, p, diag, partial)
     rz = block_sum(partial, n, 0)
     bb = block_sum(partial, n, 1)
@@ -333,10 +372,11 @@ def solve(pos, vel, mass, rho, n, index, count, bpos, bvol, bindex, bcount, h, c
     while rr > target and iterations < max_iterations:
         if multi:
             apply_matrix_phases(pos, mass, rho, n, index, count, bpos, bvol, bindex, bcount, h,
-                                c_grad, coeff, phase, pair_mu, p, ap, diag, False, partial)
+                                c_grad, coeff, phase, pair_mu, p, ap, diag, False, partial,
+                                stored, pairs, b_pairs)
         else:
             apply_matrix(pos, mass, rho, n, index, count, bpos, bvol, bindex, bcount, h, c_grad,
-                         coeff, p, ap, diag, False, partial)
+                         coeff, p, ap, diag, False, partial, stored, pairs, b_pairs)
         pap = block_sum(partial, n, 0)
         if pap <= 0.0:
             break

@@ -11,6 +11,7 @@ from systems.core.components import (BoundaryNeighbours, BoundaryParticles, Flui
 from systems.core.materials import FluidMaterial
 from systems.core.pairs import PairData
 from systems.dfsph_kernels import compute_factors
+from systems.viscosity_implicit import ImplicitViscosity
 
 SOLVERS = ("dfsph", "pbf")
 FIELDS = ("positions", "velocities", "densities", "pressures")
@@ -56,6 +57,27 @@ def test_float32_pair_data_rounds_once_and_the_states_stay_together(solver):
     a, b = by_id(kept, "positions"), by_id(computed, "positions")
     assert not np.array_equal(a, b)        # it is rounded, ...
     assert np.abs(a - b).max() < 1e-3 * kept.spacing      # ... by a float32 rounding's worth
+
+
+@pytest.mark.parametrize("layers", [False, True])
+def test_implicit_viscositys_kept_pair_weights_change_no_bit(layers):
+    """Weiler et al.'s CG: the first matrix product keeps each pair's weight, the others read
+    it (systems/viscosity_implicit.py); honey alone, and honey beside water (μ per pair)."""
+    def run(pair_data):
+        sim = scenes.build("honey", spacing=0.06)
+        if layers:
+            sim.add_block((0.7, 0.0), (1.3, 0.3))        # water beside the honey
+        visc = sim.component(ImplicitViscosity)
+        visc.pair_data = pair_data
+        for _ in range(3):
+            sim.step(1 / 60)
+        assert visc.iterations > 1
+        return sim
+    kept, computed = run(True), run(False)
+    assert ("pairs" in kept.component(ImplicitViscosity).scratch
+            and kept.component(ImplicitViscosity).scratch["pairs"].values.shape[0] > 0)
+    for name in FIELDS:
+        assert np.array_equal(by_id(kept, name), by_id(computed, name)), name
 
 
 def test_the_factor_pass_keeps_every_pairs_gradient_in_list_order():
