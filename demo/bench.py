@@ -26,7 +26,7 @@ import subprocess
 import sys
 import time
 
-from demo.probes import LIMIT_PROBE, limit_probe_ns
+from demo.probes import CACHED_PASS_PROBE, LIMIT_PROBE, limit_probe_ns, load_probe
 from demo.progress import Progress
 
 # The engine (and the mode modules, which import it) are imported inside the functions that
@@ -72,6 +72,9 @@ def parse_args(argv=None):
     p.add_argument("--pair-passes", action="store_true",
                    help="DFSPH's passes over stored pair data beside the cached-pass probe "
                    "(demo/bench_passes.py; 20,000 particles, 5 alternated runs, ~2 min)")
+    p.add_argument("--dfsph-iterations", action="store_true",
+                   help="DFSPH's warm start and minimum iterations against wall time on the "
+                   "20,000-particle dam break (demo/bench_passes.py; ~2 min)")
     p.add_argument("--pbf-iterations", action="store_true",
                    help="PBF's compression against iterations and Chebyshev ρ on the stirred "
                    "pool (demo/bench_passes.py; --particles, default here 5,000; ~1 min)")
@@ -100,8 +103,10 @@ def run(args):
     if args.threads:
         runtime.set_threads(args.threads)
     compile_s = warm_up(args.dim, args.solver)
+    from demo.bench_passes import probe_ratios, solver_pass_rows
     sim = scenes.build(args.scene, particles=args.particles, dim=args.dim, solver=args.solver)
     sim.step(1 / 60)                         # first frame: lists sized, caches warm
+    solver_pass_rows(sim, 1)                 # its pass times hold the kernels' compiling
     frame_ms, substeps, simulated, per_system = [], 0, 0.0, {}
     bar = Progress(args.frames, f"{args.scene} {sim.count} particles")
     for k in range(args.frames):
@@ -116,7 +121,14 @@ def run(args):
     bar.close()
     total_ms = sum(frame_ms)
     ns = 1e6 * total_ms / (substeps * sim.count)
+    passes = solver_pass_rows(sim, substeps)
     probe_ns = limit_probe_ns(args.probe, sim.count) if args.dim == 2 else None
+    cached = None
+    if args.dim == 2 and args.solver == "dfsph" and args.probe:
+        probe = load_probe(str(CACHED_PASS_PROBE))
+        if probe is not None:
+            import numpy as np
+            cached = probe.run(sim.count, np.float64)
     return {
         "scene": args.scene, "solver": args.solver, "dim": args.dim, "particles": sim.count,
         "frames": args.frames, **runtime.threading_report(),
@@ -133,6 +145,10 @@ def run(args):
         "compile_s": compile_s,
         "probe_ns_per_particle_substep": probe_ns,
         "ratio_to_probe": ns / probe_ns if probe_ns else None,
+        "substeps_per_sim_s": substeps / simulated if simulated else None,
+        "solver_passes": passes,
+        "cached_pass_probe": cached,
+        "ratio_to_cached_probe": probe_ratios(passes, cached) if cached else None,
     }
 
 
@@ -229,6 +245,22 @@ def report(r):
     print("  per system (mean ms per frame, mean ns per particle per substep):")
     for name, ms in r["systems_ms"].items():
         print(f"    {name:18s} {ms:8.2f} {r['systems_ns_per_particle_substep'][name]:8.1f}")
+    if r["solver_passes"]:
+        if r["substeps_per_sim_s"]:
+            print(f"  substeps per simulated s  {r['substeps_per_sim_s']:.0f}")
+        print("  solver passes (ns per particle per pass, ns per pair, passes per substep"
+              " [for an iteration pass: the iterations per substep]):")
+        ratios = r["ratio_to_cached_probe"] or {}
+        for name, p in r["solver_passes"].items():
+            ratio = f"  {ratios[name]:.2f}x the probe's" if name in ratios else ""
+            print(f"    {name:38s} {p['ns_per_particle']:7.1f} {p['ns_per_pair']:6.2f} "
+                  f"{p['passes_per_substep']:6.2f}{ratio}")
+    cached = r["cached_pass_probe"]
+    if cached:
+        print(f"  cached_pass_probe.py (same N, same process, float64, {cached['pairs_per_particle']:.1f}"
+              f" pairs per particle): precompute {cached['precompute_ns']:.1f}, pressure pass "
+              f"{cached['pressure_pass_ns']:.1f}, divergence pass {cached['divergence_pass_ns']:.1f}"
+              " ns per particle (target for ours: <= 1.3x)")
 
 
 def compare_policies(argv):
@@ -308,6 +340,12 @@ def main(argv=None):
         summary = pair_passes(out=(lambda line: None) if args.json else _print_now)
         if args.json:
             print(json.dumps(summary))
+        return
+    if args.dfsph_iterations:
+        from demo.bench_passes import dfsph_iterations
+        rows = dfsph_iterations(out=(lambda line: None) if args.json else _print_now)
+        if args.json:
+            print(json.dumps(rows))
         return
     if args.pbf_iterations:
         from demo.bench_passes import pbf_iterations

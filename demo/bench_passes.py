@@ -16,27 +16,30 @@ import time
 from demo.probes import CACHED_PASS_PROBE, load_probe
 
 
-def dfsph_run(particles, seconds, pair_data):
-    """Wall s per simulated s, substeps, pairs per particle and ns per particle per pass of
-    each kind, over ``seconds`` simulated after the first frame."""
-    from demo.bench_targets import solver_passes
+def dfsph_run(particles, seconds, pair_data, **options):
+    """Wall s per simulated s, substeps, pairs per particle, ns per particle per pass of each
+    kind and iterations per substep of each solve, over ``seconds`` simulated after the first
+    frame, with the mean density error the solves left (``options``: more DFSPH options)."""
     from engine import scenes
-    from systems.core.components import FluidNeighbours
     sim = scenes.dam_break(particles=particles, solver="dfsph", solver_options=dict(
-        tolerance=0.1, divergence_tolerance=0.1, pair_data=pair_data))
+        dict(tolerance=0.1, divergence_tolerance=0.1, pair_data=pair_data), **options))
     sim.step(1 / 60)
-    solver_passes(sim)
-    substeps = 0
+    solver_pass_rows(sim, 1)
+    substeps, errors = 0, []
     start, t0 = sim.time, time.perf_counter()
     while sim.time < start + seconds - 1e-9:
         info = sim.step(1 / 60)
         substeps += info.substeps
+        errors.append(sim.solver_settings.density_error_pct)
     wall = time.perf_counter() - t0
-    passes = {name.removeprefix("dfsph: "): ns for name, (_, ns) in solver_passes(sim).items()}
-    nbrs = sim.component(FluidNeighbours)
-    pairs = float(nbrs.count[:sim.count].mean()) - 1.0          # without the particle itself
+    rows = solver_pass_rows(sim, substeps)
+    passes = {name.removeprefix("dfsph: "): r["ns_per_particle"] for name, r in rows.items()}
+    iterations = {solve: rows[f"dfsph: {solve} correction pass"]["passes_per_substep"]
+                  for solve in ("divergence", "density")}
     return dict(particles=sim.count, wall_s_per_sim_s=wall / (sim.time - start),
-                substeps=substeps, pairs_per_particle=pairs, passes=passes)
+                substeps=substeps, pairs_per_particle=pairs_per_particle(sim)[0],
+                passes=passes, iterations=iterations,
+                density_error_pct=statistics.mean(errors))
 
 
 def run(particles=20000, seconds=0.25, runs=5, out=print):
@@ -57,6 +60,7 @@ def run(particles=20000, seconds=0.25, runs=5, out=print):
         runs_ = rows[key]
         names = runs_[0]["passes"]
         summary["with pair data" if key else "without"] = dict(
+            iterations_per_substep=runs_[0]["iterations"],
             wall_s_per_sim_s=statistics.median(r["wall_s_per_sim_s"] for r in runs_),
             substeps=runs_[0]["substeps"], pairs_per_particle=runs_[0]["pairs_per_particle"],
             passes={name: statistics.median(r["passes"][name] for r in runs_) for name in names})
@@ -65,11 +69,41 @@ def run(particles=20000, seconds=0.25, runs=5, out=print):
                             for key in ("pairs_per_particle", "precompute_ns",
                                         "pressure_pass_ns", "divergence_pass_ns")}
     for name, s in summary.items():
-        out(f"{name}: " + ", ".join(f"{k} {v:.1f}" if isinstance(v, float) else f"{k} {v}"
-                                    for k, v in s.items() if k != "passes"))
+        out(f"{name}: " + ", ".join(_figure(k, v) for k, v in s.items() if k != "passes"))
         for pass_name, ns in s.get("passes", {}).items():
             out(f"    {pass_name}: {ns:.1f} ns per particle per pass")
     return summary
+
+
+def _figure(key, value):
+    if isinstance(value, dict):
+        return f"{key} " + "/".join(f"{v:.2f}" for v in value.values())
+    return f"{key} {value:.1f}" if isinstance(value, float) else f"{key} {value}"
+
+
+# DFSPH settings of the iterations table (docs/performance.md): today's, then one change each
+DFSPH_SETTINGS: tuple[dict, ...] = (dict(), dict(warm_start=0.0), dict(warm_start=1.0), dict(min_iterations=1),
+                  dict(min_iterations=0), dict(min_iterations=3))
+
+
+def dfsph_iterations(particles=20000, seconds=0.25, settings=DFSPH_SETTINGS, runs=2, out=print):
+    """The dam break of ``run`` at 0.1 % with each setting (warm start share, minimum
+    iterations), alternated ``runs`` times: wall s per simulated s (median), substeps,
+    iterations per substep of each solve and the mean density error left."""
+    rows = [[] for _ in settings]
+    for _ in range(runs):
+        for k, options in enumerate(settings):
+            rows[k].append(dfsph_run(particles, seconds, True, **options))
+    table = []
+    for options, runs_ in zip(settings, rows):
+        r = dict(runs_[0], settings=options or "defaults",
+                 wall_s_per_sim_s=statistics.median(x["wall_s_per_sim_s"] for x in runs_))
+        table.append(r)
+        out(f"{r['settings']}: {r['wall_s_per_sim_s']:.2f} wall s per simulated s, "
+            f"{r['substeps']} substeps, iterations per substep (divergence/density) "
+            + "/".join(f"{v:.2f}" for v in r["iterations"].values())
+            + f", mean density error {r['density_error_pct']:.3f} %")
+    return table
 
 
 # (iterations, Chebyshev ρ) of the PBF iterations table (docs/performance.md)
@@ -100,3 +134,44 @@ def pbf_iterations(particles=5000, frames=240, settings=PBF_SETTINGS, out=print)
         out(f"{sim.count} particles, {iterations} iterations, chebyshev {rho}: mean "
             f"compression {rows[-1]['compression_pct']:.2f} %, fastest particle {fastest:.2f} m/s")
     return rows
+
+
+# which pass of cached_pass_probe.py each kind of DFSPH iteration pass matches
+PROBE_PASS = {"error pass": "divergence_pass_ns", "correction pass": "pressure_pass_ns"}
+
+
+def pairs_per_particle(sim):
+    """(fluid pairs, wall pairs) per particle of the lists now: the particle itself left out."""
+    from systems.core.components import BoundaryNeighbours, FluidNeighbours
+    n = sim.count
+    fluid = float(sim.component(FluidNeighbours).count[:n].mean()) - 1.0
+    walls = sim.components_of(BoundaryNeighbours)
+    return fluid, float(walls.count[:n].mean()) if walls is not None else 0.0
+
+
+def solver_pass_rows(sim, substeps):
+    """{pass: ns per particle, ns per pair (fluid and wall pairs), passes per substep} of what
+    the body's solver recorded since the last read (DFSPH and PBF keep ``pass_seconds``),
+    which is then cleared."""
+    fluid, walls = pairs_per_particle(sim)
+    rows = {}
+    for comp in sim.components:
+        record = getattr(comp, "pass_seconds", None)
+        if not record:
+            continue
+        for name, (_, seconds, particle_passes) in record.items():
+            ns = 1e9 * seconds / max(particle_passes, 1)
+            rows[name] = dict(ns_per_particle=ns, ns_per_pair=ns / max(fluid + walls, 1e-9),
+                              passes_per_substep=particle_passes / (sim.count * max(substeps, 1)))
+        record.clear()
+    return rows
+
+
+def probe_ratios(rows, probe):
+    """{pass: ratio to the probe's matching pass} of the DFSPH iteration passes in ``rows``."""
+    out = {}
+    for name, row in rows.items():
+        for suffix, key in PROBE_PASS.items():
+            if name.endswith(suffix):
+                out[name] = row["ns_per_particle"] / probe[key]
+    return out

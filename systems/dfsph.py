@@ -62,6 +62,7 @@ class DFSPH:
     divergence_tolerance: float = 0.1
     divergence_iterations: int = 50
     min_iterations: int = 2
+    warm_start: float = 0.5     # the share of the last substep's κ the density solve starts from
     factor: np.ndarray = field(default_factory=lambda: np.zeros(0))
     kappa: np.ndarray = field(default_factory=lambda: np.zeros(0))
     kappa_sum: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -80,7 +81,7 @@ class DFSPH:
     pass_seconds: dict = field(default_factory=dict)
 
     OPTIONS = ("tolerance", "max_iterations", "divergence_tolerance", "divergence_iterations",
-               "pair_data")
+               "pair_data", "warm_start", "min_iterations")
     # CFL on √(2 g H) + |v|max, not |v|max alone: measured here, a 1 m pool at 2 cm spacing
     # taking 1/120 s steps at rest went unstable within a second
     signal_speed_limited = True
@@ -102,6 +103,12 @@ class DFSPH:
                 setattr(s, key, checks.integer(key, options[key], minimum=1))
         if "pair_data" in options:
             s.pair_data = checks.boolean("pair_data", options["pair_data"])
+        if "warm_start" in options:
+            s.warm_start = checks.number("warm_start", options["warm_start"], non_negative=True,
+                                         maximum=1.0)
+        if "min_iterations" in options:
+            s.min_iterations = checks.integer("min_iterations", options["min_iterations"],
+                                              minimum=0)
         return s
 
     def record(self, name, kind, seconds, particle_passes):
@@ -196,7 +203,7 @@ class DFSPHPressure(esper.Processor):
                                  material.rest_density * control.correction_speed / kernel.h
                                  / s.max_iterations, _phases(ent),
                                  boundary.velocity if boundary.moving else None,
-                                 s.recorder("density", n))
+                                 s.recorder("density", n), s.warm_start)
             s.density_error_pct = finish(vel.data, acc.data, gravity.vector, rho.data,
                                          s.kappa_sum, s.error, n, dt, s.v_star, p.data)
 
@@ -217,12 +224,13 @@ def _accumulate(kappa_sum, kappa, n):
 def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad, stored,
           pairs, b_pairs, rest_density, rho, factor, vel, dt, density_mode, tolerance_pct,
           min_iterations, max_iterations, kappa, kappa_sum, error, warm, max_rate, phases=None,
-          boundary_velocity=None, record=None):
+          boundary_velocity=None, record=None, warm_share=0.5):
     """Jacobi iterations on ``vel`` until the mean error ≤ tolerance (percent); returns the
     number of iterations. ``kappa_sum`` collects κ over the iterations.
 
-    Warm start (B&K 2017, sec. 4.3), for the constant-density solve: first apply half the κ of
-    the previous step (``warm``, carried by each particle; None: cold start). Warm-starting
+    Warm start (B&K 2017, sec. 4.3), for the constant-density solve: first apply
+    ``warm_share`` (half) of the κ of the previous step (``warm``, carried by each particle;
+    None: cold start). Warm-starting
     the divergence solve too was measured to diverge here, so it passes None. Jacobi moves
     pressure information about one particle per
     iteration, so a pool tens of particles deep would otherwise rebuild its hydrostatic
@@ -247,7 +255,7 @@ def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_gr
     if warm is None:
         kappa_sum[:n] = 0.0
     else:
-        _warm_start(kappa, kappa_sum, warm, n)
+        _warm_start(kappa, kappa_sum, warm, n, warm_share)
         correct(*args, kappa, vel, dt)
     iterations = 0
     while iterations < max_iterations:
@@ -269,9 +277,9 @@ def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_gr
 
 
 @numba.njit(parallel=True, cache=True)
-def _warm_start(kappa, kappa_sum, warm, n):
+def _warm_start(kappa, kappa_sum, warm, n, share):
     for i in numba.prange(n):
-        kappa[i] = 0.5 * warm[i]
+        kappa[i] = share * warm[i]
         kappa_sum[i] = kappa[i]
 
 

@@ -1,6 +1,7 @@
 """The benchmarks' plumbing, cheaply: the probes load under names of their own, --help lists
 every mode, the drop-period helpers measure what they say, the runtime reports what is in
 force, and wall seconds per simulated second count slow motion."""
+import json
 import math
 import subprocess
 import sys
@@ -63,6 +64,25 @@ def test_the_pair_pass_and_pbf_iteration_benchmarks_run_and_report_every_pass():
     (row,) = bench_passes.pbf_iterations(300, frames=40, settings=((3, 0.8),),
                                          out=lambda line: None)
     assert (row["iterations"], row["chebyshev"]) == (3, 0.8) and row["compression_pct"] >= 0
+
+
+def test_a_dfsph_run_reports_each_pass_and_its_ratio_to_the_cached_pass_probe():
+    done = subprocess.run([sys.executable, "-m", "demo.bench", "--scene", "dam_break",
+                           "--solver", "dfsph", "--particles", "400", "--frames", "2", "--json"],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    r = json.loads(done.stdout.strip().splitlines()[-1])
+    passes = r["solver_passes"]
+    assert passes["dfsph: factors + pair data"]["passes_per_substep"] == 1.0
+    # each solve: one error pass more than correction passes (the last one ends it)
+    for solve in ("divergence", "density"):
+        errors = passes[f"dfsph: {solve} error pass"]["passes_per_substep"]
+        assert errors == pytest.approx(passes[f"dfsph: {solve} correction pass"]
+                                       ["passes_per_substep"] + 1.0)
+    assert r["substeps_per_sim_s"] > 0
+    if r["cached_pass_probe"] is not None:          # where ../shared/tools has it
+        assert set(r["ratio_to_cached_probe"]) == {name for name in passes if "pass" in name
+                                                   and "factors" not in name}
 
 
 def test_lamb_periods_and_the_measured_period_of_a_sine():

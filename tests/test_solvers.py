@@ -145,6 +145,22 @@ def test_pbf_chebyshev_leaves_the_stirred_pool_less_compressed_at_the_same_itera
     assert chebyshev < 0.8 * compression(iterations=3, chebyshev=0.0)
 
 
+def test_dfsph_warm_start_saves_density_iterations_and_its_share_is_checked():
+    def iterations(**options):
+        sim = scenes.dam_break(particles=500, solver="dfsph", solver_options=options)
+        total = 0
+        for _ in range(6):
+            sim.step(1 / 60)
+            total += sim.solver_settings.iterations
+        return total
+    assert iterations(warm_start=0.5) < iterations(warm_start=0.0)
+    for value in (-0.1, 1.5):
+        with pytest.raises(ValueError, match="warm_start"):
+            Simulation(solver="dfsph", solver_options=dict(warm_start=value))
+    with pytest.raises(ValueError, match="min_iterations"):
+        Simulation(solver="dfsph", solver_options=dict(min_iterations=-1))
+
+
 def brute_force_density(sim):
     pos, m = sim.positions, sim.masses
     k = constants(sim.h, sim.dim)
