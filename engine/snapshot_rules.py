@@ -301,7 +301,7 @@ def _solver(c, cls, node, path):
     by the first alone)."""
     if cls is DFSPH:
         rows = c.array(node, "factor", path, F64, (None,)).shape[0]
-        for name in ("kappa", "kappa_sum", "error"):
+        for name in ("kappa", "kappa_sum", "coefficient", "error"):
             c.array(node, name, path, F64, (rows,))
         c.array(node, "v_star", path, F64, (rows, None))
     elif cls is PBF:

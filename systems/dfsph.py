@@ -66,6 +66,7 @@ class DFSPH:
     factor: np.ndarray = field(default_factory=lambda: np.zeros(0))
     kappa: np.ndarray = field(default_factory=lambda: np.zeros(0))
     kappa_sum: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    coefficient: np.ndarray = field(default_factory=lambda: np.zeros(0))   # κ/ρ (or κm²/ρ)
     v_star: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     error: np.ndarray = field(default_factory=lambda: np.zeros(0))
     iterations: int = 0                 # of the last pressure solve
@@ -139,6 +140,7 @@ class DFSPH:
             self.factor = np.zeros(capacity)
             self.kappa = np.zeros(capacity)
             self.kappa_sum = np.zeros(capacity)
+            self.coefficient = np.zeros(capacity)
             self.error = np.zeros(capacity)
             self.v_star = np.zeros((capacity, dim))
 
@@ -175,7 +177,8 @@ class DFSPHDivergence(esper.Processor):
                 continue
             s.divergence_iterations_used = solve(
                 *args, rho.data, s.factor, vel.data, dt, 0, s.divergence_tolerance, 1,
-                s.divergence_iterations, s.kappa, s.kappa_sum, s.error, None, max_rate, phases,
+                s.divergence_iterations, s.kappa, s.kappa_sum, s.coefficient, s.error, None,
+                max_rate, phases,
                 boundary.velocity if boundary.moving else None,
                 s.recorder("divergence", fluid.count))
 
@@ -199,7 +202,8 @@ class DFSPHPressure(esper.Processor):
                                  kernel.spiky_grad, *s.pair_arrays(n=n), material.rest_density,
                                  rho.data, s.factor,
                                  s.v_star, dt, 1, s.tolerance, s.min_iterations,
-                                 s.max_iterations, s.kappa, s.kappa_sum, s.error, warm.data,
+                                 s.max_iterations, s.kappa, s.kappa_sum, s.coefficient, s.error,
+                                 warm.data,
                                  material.rest_density * control.correction_speed / kernel.h
                                  / s.max_iterations, _phases(ent),
                                  boundary.velocity if boundary.moving else None,
@@ -223,8 +227,8 @@ def _accumulate(kappa_sum, kappa, n):
 
 def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad, stored,
           pairs, b_pairs, rest_density, rho, factor, vel, dt, density_mode, tolerance_pct,
-          min_iterations, max_iterations, kappa, kappa_sum, error, warm, max_rate, phases=None,
-          boundary_velocity=None, record=None, warm_share=0.5):
+          min_iterations, max_iterations, kappa, kappa_sum, coef, error, warm, max_rate,
+          phases=None, boundary_velocity=None, record=None, warm_share=0.5):
     """Jacobi iterations on ``vel`` until the mean error ≤ tolerance (percent); returns the
     number of iterations. ``kappa_sum`` collects κ over the iterations.
 
@@ -255,18 +259,18 @@ def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_gr
     if warm is None:
         kappa_sum[:n] = 0.0
     else:
-        _warm_start(kappa, kappa_sum, warm, n, warm_share)
-        correct(*args, kappa, vel, dt)
+        _warm_start(kappa, kappa_sum, warm, n, warm_share, rho, mass, phases is not None, coef)
+        correct(*args, kappa, coef, vel, dt)
     iterations = 0
     while iterations < max_iterations:
         t0 = time.perf_counter()
-        source(*args, factor, vel, dt, density_mode, max_rate, kappa, error, b_vel, moving)
+        source(*args, factor, vel, dt, density_mode, max_rate, kappa, coef, error, b_vel, moving)
         t1 = time.perf_counter()
         if record is not None:
             record("error pass", t1 - t0)
         if iterations >= min_iterations and fixed_order_mean(error, n) <= tolerance:
             break
-        correct(*args, kappa, vel, dt)
+        correct(*args, kappa, coef, vel, dt)
         _accumulate(kappa_sum, kappa, n)
         iterations += 1
         if record is not None:
@@ -276,10 +280,12 @@ def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_gr
     return iterations
 
 
-@numba.njit(parallel=True, cache=True)
-def _warm_start(kappa, kappa_sum, warm, n, share):
+@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+def _warm_start(kappa, kappa_sum, warm, n, share, rho, mass, phased, coef):
+    """κ from the share of the last solve's, and coef as the source pass would work it out."""
     for i in numba.prange(n):
         kappa[i] = share * warm[i]
+        coef[i] = kappa[i] * mass[i] * mass[i] / rho[i] if phased else kappa[i] / rho[i]
         kappa_sum[i] = kappa[i]
 
 

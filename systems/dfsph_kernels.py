@@ -106,12 +106,14 @@ def compute_factors(pos, mass, n, index, count, b_pos, b_volume, b_index, b_coun
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
 def _source(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad, stored,
             pairs, b_pairs, rest_density, rho, factor, vel, dt, density_mode, max_rate, kappa,
-            error, b_vel, moving):
+            coef, error, b_vel, moving):
     """Per particle: the error to remove (density: max(ρ* − ρ0, 0); divergence:
     max(Dρ/Dt, 0)·dt) in units of ρ0, and the κ that removes it. One iteration removes at most
     ``max_rate``·dt, ρ0 c/(h · max iterations), so that all iterations of a step together
     correct no faster than sound at StepControl.correction_speed (the warm start is not
-    capped): a tiny step cannot "fix" a large compression at once (measured: 6000 m/s)."""
+    capped): a tiny step cannot "fix" a large compression at once (measured: 6000 m/s).
+    Also coefᵢ = κᵢ/ρᵢ, the per-particle factor of the correction pass's pair weights: worked
+    out once per particle here instead of once per pair there."""
     for i in numba.prange(n):
         div = 0.0
         base = pairs[0][i] if stored else 0
@@ -123,16 +125,17 @@ def _source(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_
                                   rest_density, div, b_vel, moving, stored, b_pairs)
         store_source(i, rho[i], div, rest_density, max_rate, dt, density_mode, factor, kappa,
                      error)
+        coef[i] = kappa[i] / rho[i]
 
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
 def _correct(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad, stored,
-             pairs, b_pairs, rest_density, rho, kappa, vel, dt):
-    """vᵢ −= dt [Σⱼ mⱼ (κᵢ/ρᵢ + κⱼ/ρⱼ) ∇Wᵢⱼ + Σ_b ρ0 V_b κᵢ/ρᵢ ∇Wᵢ_b]. Gather form: reads κ,
-    writes only row i (velocities of neighbours are not read)."""
+             pairs, b_pairs, rest_density, rho, kappa, coef, vel, dt):
+    """vᵢ −= dt [Σⱼ mⱼ (κᵢ/ρᵢ + κⱼ/ρⱼ) ∇Wᵢⱼ + Σ_b ρ0 V_b κᵢ/ρᵢ ∇Wᵢ_b], κ/ρ read from ``coef``.
+    Gather form: reads κ, writes only row i (velocities of neighbours are not read)."""
     dim = pos.shape[1]
     for i in numba.prange(n):
-        ki = kappa[i] / rho[i]
+        ki = coef[i]
         ax = 0.0
         ay = 0.0
         az = 0.0
@@ -140,7 +143,7 @@ def _correct(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c
         for k in range(count[i]):
             j = index[i, k]
             gx, gy, gz = gradient_again(pos, i, pos, j, h, c_grad, stored, pairs[1], base + k)
-            ax, ay, az = add_weighted(mass[j] * (ki + kappa[j] / rho[j]), gx, gy, gz, ax, ay, az)
+            ax, ay, az = add_weighted(mass[j] * (ki + coef[j]), gx, gy, gz, ax, ay, az)
         ax, ay, az = add_wall_gradients(pos, i, b_pos, b_volume, b_index, b_count, h, c_grad,
                                         rest_density, ki, ax, ay, az, stored, b_pairs, False)
         vel[i, 0] -= dt * ax
@@ -181,9 +184,9 @@ def compute_factors_phases(pos, mass, n, index, count, b_pos, b_volume, b_index,
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
 def _source_phases(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad,
                    stored, pairs, b_pairs, phase, rest_density, rho, factor, vel, dt,
-                   density_mode, max_rate, kappa, error, b_vel, moving):
+                   density_mode, max_rate, kappa, coef, error, b_vel, moving):
     """``_source`` of a body of several materials: ρ0ᵢ per particle, Dρᵢ/Dt with mᵢ, and
-    ``max_rate`` per unit of rest density."""
+    ``max_rate`` per unit of rest density; coefᵢ = tᵢ = κᵢ mᵢ²/ρᵢ."""
     for i in numba.prange(n):
         div = 0.0
         base = pairs[0][i] if stored else 0
@@ -196,17 +199,18 @@ def _source_phases(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count
         r0 = rest_density[phase[i]]
         store_source(i, rho[i], mass[i] * div + r0 * wall, r0, max_rate * r0, dt, density_mode,
                      factor, kappa, error)
+        coef[i] = kappa[i] * mass[i] * mass[i] / rho[i]
 
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
 def _correct_phases(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad,
-                    stored, pairs, b_pairs, phase, rest_density, rho, kappa, vel, dt):
+                    stored, pairs, b_pairs, phase, rest_density, rho, kappa, coef, vel, dt):
     """vᵢ −= dt [(1/mᵢ) Σⱼ (tᵢ + tⱼ) ∇Wᵢⱼ + ρ0ᵢ κᵢ/ρᵢ Σ_b V_b ∇Wᵢ_b], tᵢ = κᵢ mᵢ²/ρᵢ (Solenthaler &
-    Pajarola's pressure force). Gather form, as ``_correct``."""
+    Pajarola's pressure force), tᵢ read from ``coef``. Gather form, as ``_correct``."""
     dim = pos.shape[1]
     for i in numba.prange(n):
         m = mass[i]
-        t_i = kappa[i] * m * m / rho[i]
+        t_i = coef[i]
         ax = 0.0
         ay = 0.0
         az = 0.0
@@ -214,7 +218,7 @@ def _correct_phases(pos, mass, n, index, count, b_pos, b_volume, b_index, b_coun
         for k in range(count[i]):
             j = index[i, k]
             gx, gy, gz = gradient_again(pos, i, pos, j, h, c_grad, stored, pairs[1], base + k)
-            w = t_i + kappa[j] * mass[j] * mass[j] / rho[j]
+            w = t_i + coef[j]
             ax, ay, az = add_weighted(w, gx, gy, gz, ax, ay, az)
         bx, by, bz = add_wall_gradients(pos, i, b_pos, b_volume, b_index, b_count, h, c_grad,
                                         1.0, 1.0, 0.0, 0.0, 0.0, stored, b_pairs, False)
