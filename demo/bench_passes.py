@@ -153,12 +153,12 @@ def solver_pass_rows(sim, substeps):
     """{pass: ns per particle, ns per pair (fluid and wall pairs), passes per substep} of what
     the body's solver recorded since the last read (DFSPH and PBF keep ``pass_seconds``),
     which is then cleared."""
+    records = [r for r in (getattr(c, "pass_seconds", None) for c in sim.components) if r]
+    if not records:
+        return {}
     fluid, walls = pairs_per_particle(sim)
     rows = {}
-    for comp in sim.components:
-        record = getattr(comp, "pass_seconds", None)
-        if not record:
-            continue
+    for record in records:
         for name, (_, seconds, particle_passes) in record.items():
             ns = 1e9 * seconds / max(particle_passes, 1)
             rows[name] = dict(ns_per_particle=ns, ns_per_pair=ns / max(fluid + walls, 1e-9),

@@ -116,7 +116,7 @@ def test_the_runtime_reports_the_layer_and_policy_in_force():
 def test_wall_seconds_per_simulated_second_count_every_frame_in_slow_motion(monkeypatch):
     """Half the asked-for time simulated each frame: wall / simulated is twice wall / asked."""
     class Slow:
-        count, timings = 100, {"density": 1.0}
+        count, timings, components = 100, {"density": 1.0}, ()    # no solver pass records
 
         def step(self, dt):
             return types.SimpleNamespace(substeps=2, simulated=dt / 2)
