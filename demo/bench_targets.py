@@ -7,7 +7,8 @@
        (``pool``, fast preset, stirred): flat within 25 % from 10,000 up?
     4. every neighbour pass — grid build, density, each solver pass, XSPH, viscosity — in ns per
        particle per pass, beside the matching pass of ../shared/tools/limit_probe.py at the same N
-       (loaded through demo/probes.py).
+       (loaded through demo/probes.py); a pass that reads stored pair data beside
+       ../shared/tools/cached_pass_probe.py's pressure pass.
     5. the first frame of a fresh process (import, scene, one step, one render), with an empty
        numba cache and with a warm one.
     6. bytes per particle at 1,000,000 particles in 2D: (peak RSS − RSS once the kernels are
@@ -24,7 +25,7 @@ import sys
 import tempfile
 import time
 
-from demo.probes import load_probe
+from demo.probes import CACHED_PASS_PROBE, load_probe
 
 TARGETS = dict(frame_20k_ms=16.7, frame_50k_ms=33.3, density_error_pct=3.0, flatness=1.25,
                probe_ratio=1.3, cold_s=10.0, warm_s=1.5,
@@ -230,6 +231,7 @@ def pass_table(systems_ns, solver_passes, probe_ns):
             kind = PASS_KIND[name]
             rows.append((name, ns, kind, probe_ns[kind], ns / probe_ns[kind]))
     for name, (kind, ns) in solver_passes.items():
+        kind = kind if kind in probe_ns else "force"    # no cached-pass probe: the force pass
         rows.append((name, ns, kind, probe_ns[kind], ns / probe_ns[kind]))
     return rows
 
@@ -263,6 +265,10 @@ def run_targets(quick=False, frames=600, probe_path=None):
     module = load_probe(probe_path)
     if module is not None:
         probe_ns = probe_passes(module, measured["particles"])
+        cached = load_probe(str(CACHED_PASS_PROBE))
+        if cached is not None:       # the ceiling of a pass over stored pair data
+            import numpy as np
+            probe_ns["cached"] = cached.run(measured["particles"], np.float64)["pressure_pass_ns"]
         r["passes"] = pass_table(measured["systems"], solver_passes(measured.pop("sim")), probe_ns)
         r["probe_ns"] = probe_ns
     else:
@@ -300,7 +306,8 @@ def print_targets(r):
             print(f"   {dim}D max/min from 10,000 up: {ratio:.2f} (target <= {t['flatness']}: "
                   f"{verdict(ratio <= t['flatness'])})")
     print("4. neighbour passes vs the limit probe (ns per particle per pass, same N, same run; "
-          "ours a mean over the frames, the probe's a median of 10 runs):")
+          "ours a mean over the frames, the probe's a median of 10 runs; a pass over pair data "
+          "vs cached_pass_probe.py's pressure pass, median of 50):")
     if r["passes"] is None:
         print("   (limit probe not found: pass --probe PATH)")
     else:

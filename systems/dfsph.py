@@ -117,7 +117,8 @@ class DFSPH:
 
     def recorder(self, solve, n):
         """``record`` for ``solve``: each pass under "dfsph: <solve> <pass>"."""
-        return lambda name, seconds: self.record(f"dfsph: {solve} {name}", "force", seconds, n)
+        kind = "cached" if self.pair_arrays(n=n)[0] else "force"     # over pair data, or not
+        return lambda name, seconds: self.record(f"dfsph: {solve} {name}", kind, seconds, n)
 
     def pair_arrays(self, nbrs=None, bnbrs=None, n=0, dtype=None):
         """(stored, fluid pairs, wall pairs) as the kernels take them; with the lists, sized

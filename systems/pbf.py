@@ -229,7 +229,8 @@ class PBFConstraints(esper.Processor):
                 x, moved = moved, x
                 t3 = time.perf_counter()
                 s.record("pbf: density + constraint gradients", "force", t2 - t1, n)
-                s.record("pbf: position corrections", "force", t3 - t2, n)
+                # a pass over pair data: its ceiling is the cached-pass probe's
+                s.record("pbf: position corrections", "cached" if stored else "force", t3 - t2, n)
             x_star = moved                     # the free buffer: corrected x* in particle order
             scatter_rows(x, order, n, x_star)
             prediction = (pos.data, vel.data, gravity.vector, f(dt), domain.lo, domain.hi)

@@ -85,6 +85,16 @@ def test_a_dfsph_run_reports_each_pass_and_its_ratio_to_the_cached_pass_probe():
                                                    and "factors" not in name}
 
 
+def test_a_pass_over_pair_data_is_set_beside_the_cached_pass_probe_where_it_ran():
+    from demo.bench_targets import pass_table
+    probe = {"grid": 50.0, "density": 36.0, "force": 68.0}
+    solver = {"pbf: position corrections": ("cached", 28.0), "pbf: λ": ("force", 90.0)}
+    rows = {name: (kind, ratio) for name, _, kind, _, ratio in pass_table({}, solver, probe)}
+    assert rows["pbf: position corrections"] == ("force", pytest.approx(28.0 / 68.0))
+    rows = pass_table({}, solver, dict(probe, cached=12.0))
+    assert rows[0][2:] == ("cached", 12.0, pytest.approx(28.0 / 12.0))
+
+
 def test_lamb_periods_and_the_measured_period_of_a_sine():
     assert bench_drops.lamb_period(10.0, 0.1, 2) == pytest.approx(
         2 * math.pi * math.sqrt(1000 * 0.1 ** 3 / (6 * 10.0)))
