@@ -81,6 +81,8 @@ def parse_args(argv=None):
     p.add_argument("--bodies", action="store_true",
                    help="floating boxes of density 250, 500, 2000 moved by Flot and by pymunk "
                    "(once a frame, each substep): draught, bobbing, tilt (demo/bench_bodies.py)")
+    p.add_argument("--warm-up", action="store_true", help="the 20k pool's first step after "
+                   "engine.warm_up and loading screens of 0, 10, 30 s, cold cache (~2 min)")
     p.add_argument("--rows", default=None,
                    help="with --drops: the table's rows to run, by number, e.g. 1,4 or 1-3,11 "
                    "(default: all 13, 10-15 min on the 2-core machine unshared; 1-11 about 2 min;"
@@ -353,6 +355,10 @@ def main(argv=None):
         rows = pbf_iterations(count, out=(lambda line: None) if args.json else _print_now)
         if args.json:
             print(json.dumps(rows))
+        return
+    if args.warm_up:
+        from demo.bench_targets import print_warm_up, warm_up_rows
+        print_warm_up(warm_up_rows())
         return
     if args.bodies:
         from demo.bench_bodies import run as bodies_table, run_3d

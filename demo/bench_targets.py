@@ -157,6 +157,46 @@ def first_frame(particles=20000):
     return dict(particles=particles, cold_s=cold, warm_s=warm, cold_parts=json.loads(parts))
 
 
+WARM_UP = """
+import json, time
+import engine
+from engine import scenes
+warming = engine.warm_up("pool") if {loading} >= 0 else None
+time.sleep(max({loading}, 0))                # the game's loading screen
+t0 = time.perf_counter()
+sim = scenes.build("pool", particles={n})
+sim.step(1 / 60)
+first = time.perf_counter() - t0
+ended = warming is not None and warming.done()
+if warming is not None:
+    warming.wait()
+print(json.dumps(dict(first_step=first, warm_up_ended=ended, warm_up_s=warming and warming.seconds)))
+"""
+
+
+def warm_up_rows(particles=20000, loading=(-1, 0, 10, 30)):
+    """For each loading-screen length (s; -1: no warm-up at all), a fresh process on an empty
+    numba cache: engine.warm_up("pool"), the loading screen, then the seconds the first step
+    of the pool at ``particles`` takes."""
+    rows = []
+    for seconds in loading:
+        with tempfile.TemporaryDirectory() as cache:
+            _, out = _fresh_process(WARM_UP.format(n=particles, loading=seconds),
+                                    dict(NUMBA_CACHE_DIR=cache))
+        rows.append(dict(loading_s=seconds, **json.loads(out.strip().splitlines()[-1])))
+    return rows
+
+
+def print_warm_up(rows):
+    print("first step of the 20k pool in a fresh process, empty numba cache, after engine.warm_up"
+          "('pool') and a loading screen of L s:")
+    for r in rows:
+        what = "no warm-up" if r["loading_s"] < 0 else f"L = {r['loading_s']:4.0f} s"
+        note = "" if r["loading_s"] < 0 else (f"   (warm-up {'had ended' if r['warm_up_ended'] else 'still running'}"
+                                               f", {r['warm_up_s']:.1f} s in all)")
+        print(f"   {what:12s} first step {r['first_step']:5.1f} s{note}")
+
+
 MEMORY = """
 import json
 from engine import scenes

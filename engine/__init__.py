@@ -13,6 +13,7 @@ from .embedding import embed
 from .schedule import StepInfo
 from .simulation import Simulation
 from .snapshot import SnapshotError
+from .warm_up import WarmUp, warm_up
 
 __all__ = ["Simulation", "embed", "scenes", "materials", "measures", "presets", "StepInfo",
-           "runtime", "Box", "Ball", "Circle", "Sphere", "SnapshotError"]
+           "runtime", "Box", "Ball", "Circle", "Sphere", "SnapshotError", "warm_up", "WarmUp"]
