@@ -35,6 +35,8 @@ def parse_args(argv=None):
                    help="save this scene's inputs (frames, stirring) to FILE.npz for --replay")
     p.add_argument("--replay", default=None, metavar="FILE",
                    help="play back a --record-inputs FILE instead of a scene")
+    p.add_argument("--budget-ms", type=float, default=None, metavar="MS",
+                   help="milliseconds of simulation a frame may take (engine/frame_budget.py)")
     args = p.parse_args(argv)
     try:
         w, h = (int(v) for v in args.size.lower().split("x"))
@@ -47,6 +49,8 @@ def parse_args(argv=None):
         args.frames = 120
     if args.frames is not None and args.frames < 1:
         p.error("--frames must be at least 1")
+    if args.budget_ms is not None and not args.budget_ms > 0:
+        p.error(f"--budget-ms must be a positive number of milliseconds, got {args.budget_ms}")
     return args
 
 
@@ -71,6 +75,8 @@ def main(argv=None):
         overrides["particles"] = args.particles
     if args.spacing:
         overrides["spacing"] = args.spacing
+    if args.budget_ms:
+        overrides["budget_ms"] = args.budget_ms
     try:
         app = DemoApp(scene, size=args.size, overrides=overrides, stir_path=stir,
                       view=args.view, record_inputs=args.record_inputs, replay=args.replay)

@@ -9,11 +9,11 @@ Modes (one per run):
     python -m demo.bench --render --view 3d --particles 20000   # the 3D view (demo/render3d.py)
     python -m demo.bench --targets [--quick]     # the six speed figures (demo/bench_targets.py)
     python -m demo.bench --effects               # what each effect costs (demo/bench_effects.py)
-    python -m demo.bench --drops [--rows 1,11]   # surface-tension drop periods vs Lamb's
-                                                 # (demo/bench_drops.py)
+    python -m demo.bench --drops [--rows 1,11]   # drop periods vs Lamb's (demo/bench_drops.py)
     python -m demo.bench --snapshot              # snapshot/restore/save/load costs
-    python -m demo.bench --bodies                # floating boxes: Flot's and pymunk's clocks
-                                                 # (demo/bench_bodies.py)
+    python -m demo.bench --bodies                # floating boxes (demo/bench_bodies.py)
+    python -m demo.bench --budget MS             # a frame budget on the pool (bench_budget.py)
+    python -m demo.bench --warm-up               # first step after engine.warm_up, cold cache
 
 Kernel compilation (or the numba cache load) happens in a warm-up run on a small scene first
 and is reported as ``compile_s``, excluded from every other figure.
@@ -81,8 +81,9 @@ def parse_args(argv=None):
     p.add_argument("--bodies", action="store_true",
                    help="floating boxes of density 250, 500, 2000 moved by Flot and by pymunk "
                    "(once a frame, each substep): draught, bobbing, tilt (demo/bench_bodies.py)")
-    p.add_argument("--warm-up", action="store_true", help="the 20k pool's first step after "
-                   "engine.warm_up and loading screens of 0, 10, 30 s, cold cache (~2 min)")
+    p.add_argument("--budget", type=float, metavar="MS", help="the pool with a budget of MS")
+    p.add_argument("--preset", default="fast", help="with --budget: the pool's preset")
+    p.add_argument("--warm-up", action="store_true", help="the 20k pool after engine.warm_up")
     p.add_argument("--rows", default=None,
                    help="with --drops: the table's rows to run, by number, e.g. 1,4 or 1-3,11 "
                    "(default: all 13, 10-15 min on the 2-core machine unshared; 1-11 about 2 min;"
@@ -297,6 +298,12 @@ def _print_now(line):
     print(line, flush=True)
 
 
+def _json(args, result):
+    """Print ``result`` as one JSON object with --json (the mode printed its table itself)."""
+    if args.json:
+        print(json.dumps(result))
+
+
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     args = parse_args(argv)
@@ -333,40 +340,27 @@ def main(argv=None):
         return
     if args.snapshot:
         from demo.bench_snapshot import run as snapshot_costs
-        rows = snapshot_costs(out=None if args.json else _print_now)
-        if args.json:
-            print(json.dumps(rows))
-        return
+        return _json(args, snapshot_costs(out=None if args.json else _print_now))
     if args.pair_passes:
         from demo.bench_passes import run as pair_passes
-        summary = pair_passes(out=(lambda line: None) if args.json else _print_now)
-        if args.json:
-            print(json.dumps(summary))
-        return
+        return _json(args, pair_passes(out=(lambda line: None) if args.json else _print_now))
     if args.dfsph_iterations:
         from demo.bench_passes import dfsph_iterations
-        rows = dfsph_iterations(out=(lambda line: None) if args.json else _print_now)
-        if args.json:
-            print(json.dumps(rows))
-        return
+        return _json(args, dfsph_iterations(out=(lambda line: None) if args.json else _print_now))
     if args.pbf_iterations:
         from demo.bench_passes import pbf_iterations
         count = args.particles if any(a.startswith("--particles") for a in argv) else 5000
-        rows = pbf_iterations(count, out=(lambda line: None) if args.json else _print_now)
-        if args.json:
-            print(json.dumps(rows))
-        return
+        return _json(args, pbf_iterations(count, out=(lambda line: None) if args.json else _print_now))
+    if args.budget is not None:
+        from demo.bench_budget import print_rows, run as budget_rows
+        return print_rows(budget_rows(args.particles, args.budget, args.preset, 5 * args.frames))
     if args.warm_up:
         from demo.bench_targets import print_warm_up, warm_up_rows
-        print_warm_up(warm_up_rows())
-        return
+        return print_warm_up(warm_up_rows())
     if args.bodies:
         from demo.bench_bodies import run as bodies_table, run_3d
         quiet = (lambda line: None) if args.json else _print_now
-        rows = bodies_table(out=quiet) + run_3d(out=quiet)
-        if args.json:
-            print(json.dumps(rows))
-        return
+        return _json(args, bodies_table(out=quiet) + run_3d(out=quiet))
     if args.drops:
         from demo.bench_drops import drops_table, parse_rows
         try:

@@ -14,7 +14,8 @@ Arguments are stored as JSON: numbers (a float's repr round-trips exactly), stri
 regions and materials by their fields. A call whose argument has no such form (a callable,
 as ``remove_particles`` takes) raises a TypeError while recording, instead of a replay that
 silently differs. Triggers are not recorded: they observe the water and change nothing in it.
-Decisions the stepper makes from the clock would be recorded here too; today it makes none.
+The stepper's decisions from the clock (a frame budget's quality level and substep cap) are
+written into each ``step`` call, and a replay repeats them instead of asking its own clock.
 """
 import dataclasses
 import functools
@@ -37,9 +38,10 @@ VERSION = 1
 F = TypeVar("F", bound=Callable[..., Any])
 
 
-def recorded(method: F) -> F:
+def recorded(method: F, decisions: Callable[[Any], dict] | None = None) -> F:
     """Decorate a Simulation method whose calls a recording must hold: while ``sim`` records,
-    each successful call is appended to its log with its arguments."""
+    each successful call is appended to its log with its arguments, and with the keywords
+    ``decisions(sim)`` gives after it: what the call chose from the clock (``deciding``)."""
     signature = inspect.signature(method)
     name = method.__name__
 
@@ -54,9 +56,17 @@ def recorded(method: F) -> F:
             result = method(self, *args, **kwargs)
         finally:
             self._recording = log
+        if decisions is not None:
+            keywords.update(decisions(self))
         log.calls.append([name, positional, keywords])
         return result
     return wrapper  # type: ignore[return-value]
+
+
+def deciding(decisions: Callable[[Any], dict]) -> Callable[[F], F]:
+    """``recorded``, with the decisions a call made from the clock written into its keywords,
+    so that a replay makes the same ones: ``step``'s frame budget (engine/frame_budget.py)."""
+    return lambda method: recorded(method, decisions)
 
 
 def arguments_of(bound: inspect.BoundArguments) -> tuple[list, dict]:

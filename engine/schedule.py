@@ -35,6 +35,7 @@ from typing import NamedTuple
 import esper
 import numpy as np
 
+from systems.core import checks
 from systems.core.components import (WCSPH, Fluid, Gravity, Kernel, Material, Outbox, StepControl,
                                      Stirrer, Velocity)
 from systems.core.stages import CONSTRAINTS, DIVERGENCE, FORCES, FRAME, PRESSURE, SLOTS, SOURCES
@@ -42,6 +43,7 @@ from systems.integrate import max_speed
 from systems.rigid_body import RigidBodies
 from systems.registry import REGISTRY
 
+from .frame_budget import FrameBudget
 from .world import WorldSwitch
 
 SUBSTEP = (
@@ -77,6 +79,10 @@ class StepInfo(NamedTuple):
     simulated: float
     substeps: int
     slow_motion: bool
+    # the frame budget's quality level (engine/frame_budget.py): 0 is the configured settings
+    quality: int = 0
+    # the solver's mean density error after the frame's last substep (%); NaN for WCSPH
+    density_error: float = math.nan
 
 
 class FluidProcessor(esper.Processor):
@@ -105,11 +111,21 @@ class FluidProcessor(esper.Processor):
         self.carried = 0.0          # frame time too short to simulate, added to the next frame
         self.timings: dict[str, float] = {}
         self.last_step = StepInfo(0.0, 0.0, 0, False)
+        self.budget = FrameBudget()
 
     def process(self, frame_dt=None, *args, **kwargs):
         if not isinstance(frame_dt, (int, float)) or isinstance(frame_dt, bool):
             frame_dt = self.frame_dt
+        return self.run(frame_dt)
+
+    def run(self, frame_dt, quality: int | None = None, max_substeps: int | None = None):
+        """One frame; ``quality`` and ``max_substeps`` force the level and the substep cap
+        that the frame budget would otherwise choose (a replay repeats its decisions so)."""
         frame_dt = float(frame_dt)
+        if quality is not None:
+            quality = checks.integer("quality", quality, minimum=0)
+        if max_substeps is not None:
+            max_substeps = checks.integer("max_substeps", max_substeps, minimum=1)
         if not math.isfinite(frame_dt) or frame_dt < 0.0:
             raise ValueError(f"frame_dt must be a finite number of seconds ≥ 0, got {frame_dt!r}")
         if frame_dt == 0.0:                 # paused: nothing advances, nothing is carried
@@ -117,10 +133,10 @@ class FluidProcessor(esper.Processor):
             self.last_step = StepInfo(0.0, 0.0, 0, False)
             return self.last_step
         if self.world is None or esper.current_world == self.world:
-            info, events = self._advance(frame_dt), take_events()
+            info, events = self._advance(frame_dt, quality, max_substeps), take_events()
         else:
             with WorldSwitch(self.world):
-                info, events = self._advance(frame_dt), take_events()
+                info, events = self._advance(frame_dt, quality, max_substeps), take_events()
         for name, event_args in events:       # in the caller's world: its handlers
             esper.dispatch_event(name, *event_args)
         return info
@@ -138,7 +154,31 @@ class FluidProcessor(esper.Processor):
         with WorldSwitch(self.world):
             return plan()
 
-    def _advance(self, frame_dt):
+    def decisions(self) -> dict:
+        """What the last frame chose from the clock, as ``run``'s keywords: the frame
+        budget's quality level ({} without a budget)."""
+        return {} if self.budget.budget_ms is None else {"quality": self.last_step.quality}
+
+    def _settings(self):
+        """The body's solver settings component (PBF, DFSPH), or None."""
+        cls = solver_settings_class(self.solver)
+        found = esper.get_component(cls) if cls is not None else []
+        return found[0][1] if found else None
+
+    def _decide(self, bodies, remaining, cap, quality, max_substeps):
+        """(level, substep cap) of this frame: its level forced or planned by the budget (0
+        without either), and the cap, ``max_substeps`` where that is lower."""
+        if max_substeps is not None:
+            cap = min(cap, max_substeps)
+        budget = self.budget
+        if budget.budget_ms is None and quality is None:
+            return 0, cap
+        ladder = budget.levels(self._settings())
+        if quality is None:
+            return budget.plan(substeps_for(remaining, substep_limit(bodies)), cap), cap
+        return min(quality, len(ladder) - 1), cap
+
+    def _advance(self, frame_dt, quality=None, max_substeps=None):
         active = [s for s in self.systems if esper.get_components(*s.requires)]
         bodies = esper.get_components(Fluid, Kernel, StepControl, Velocity)
         for _, (fluid, _, control, vel) in bodies:
@@ -154,22 +194,33 @@ class FluidProcessor(esper.Processor):
         self.carried = 0.0
         simulated = 0.0
         substeps = 0
-        cap = min((c.max_substeps for _, (_, _, c, _) in bodies), default=1)
-        while remaining > 0.0 and substeps < cap:
-            dt_max = substep_limit(bodies)
-            if remaining <= dt_max:
-                dt = remaining
-            elif remaining <= 2.0 * dt_max:
-                dt = 0.5 * remaining      # two equal steps rather than one full and one sliver
-            else:
-                dt = dt_max
-            for system in active:
-                t0 = time.perf_counter()
-                system.process(dt)
-                totals[system.name] += time.perf_counter() - t0
-            remaining = 0.0 if dt == remaining else remaining - dt
-            simulated += dt
-            substeps += 1
+        full_cap = min((c.max_substeps for _, (_, _, c, _) in bodies), default=1)
+        level, cap = self._decide(bodies, remaining, full_cap, quality, max_substeps)
+        settings = self._settings() if level else None
+        if settings is not None:
+            self.budget.apply(settings, level)
+        start = time.perf_counter()
+        try:
+            while remaining > 0.0 and substeps < cap:
+                dt_max = substep_limit(bodies)
+                if remaining <= dt_max:
+                    dt = remaining
+                elif remaining <= 2.0 * dt_max:
+                    dt = 0.5 * remaining      # two equal steps rather than one full and one sliver
+                else:
+                    dt = dt_max
+                for system in active:
+                    t0 = time.perf_counter()
+                    system.process(dt)
+                    totals[system.name] += time.perf_counter() - t0
+                remaining = 0.0 if dt == remaining else remaining - dt
+                simulated += dt
+                substeps += 1
+        finally:
+            if settings is not None:          # the configured settings again (level 0)
+                self.budget.apply(settings, 0)
+        if self.budget.budget_ms is not None and quality is None:
+            self.budget.learn(level, 1e3 * (time.perf_counter() - start), substeps)
         self.time += simulated
         for system in self.frame_systems:     # once a frame, after the substeps
             if substeps and esper.get_components(*system.requires):
@@ -177,7 +228,9 @@ class FluidProcessor(esper.Processor):
                 system.process(simulated)
                 totals[system.name] = time.perf_counter() - t0
         self.timings = {name: 1e3 * s for name, s in totals.items()}
-        self.last_step = StepInfo(float(frame_dt), simulated, substeps, remaining > 0.0)
+        error = getattr(self._settings(), "density_error_pct", math.nan)
+        self.last_step = StepInfo(float(frame_dt), simulated, substeps, remaining > 0.0, level,
+                                  float(error))
         return self.last_step
 
 
@@ -224,6 +277,12 @@ def rigid_limit(rigid, kernel, ent) -> float:
     if mu <= 0.0 or material is None:
         return float("inf")
     return 0.125 * kernel.h ** 2 * material.rest_density / mu
+
+
+def substeps_for(time_left: float, dt_max: float) -> int:
+    """Substeps a frame of ``time_left`` s takes at substeps of at most ``dt_max``."""
+    ratio = time_left / dt_max
+    return max(1, math.ceil(ratio)) if math.isfinite(ratio) else 1
 
 
 def substep_limit(bodies) -> float:

@@ -29,7 +29,7 @@ from .body import FluidBody
 from .effects import Effects
 from .game_api import GameAPI
 from .material_set import MaterialSet
-from .replay import recorded
+from .replay import deciding, recorded
 from .schedule import FluidProcessor, StepInfo
 from .settings import Settings, resolve
 from .signal_speed import SignalSpeed
@@ -82,6 +82,7 @@ class Simulation(GameAPI):
         pressures and accelerations (solver scratch stays float64): half the memory;
         aggregates agree within the stability suite's stated tolerance (tests/test_stability.py).
     capacity : particle rows to reserve up front (they grow as needed anyway).
+    budget_ms : ms of simulation a frame may take, or None (engine/frame_budget.py).
     """
 
     def __init__(self, dim=2, domain=(4.0, 3.0), spacing=0.02, solver=None, *, preset=None,
@@ -89,7 +90,8 @@ class Simulation(GameAPI):
                  max_dt=None, state_equation="linear", sound_speed=None,
                  artificial_viscosity=0.02, restitution=0.0, friction=0.0,
                  density_kernel="spiky", solver_options=None, xsph=None, capacity=0,
-                 viscosity_solver="auto", dtype="float64", viscosity=True) -> None:
+                 viscosity_solver="auto", dtype="float64", viscosity=True,
+                 budget_ms=None) -> None:
         s: Settings = resolve(dim, domain, spacing, solver, preset, h, material, gravity, cfl,
                               max_substeps, max_dt, state_equation, sound_speed,
                               artificial_viscosity, restitution, friction, density_kernel,
@@ -129,6 +131,7 @@ class Simulation(GameAPI):
         self._signal.update()
         if s.capacity:
             self._body.reserve(s.capacity)
+        self.budget_ms = budget_ms
 
     # --- building ------------------------------------------------------------------------
     @recorded
@@ -296,12 +299,15 @@ class Simulation(GameAPI):
         return self._body.all_components()
 
     # --- running -------------------------------------------------------------------------
-    @recorded
-    def step(self, frame_dt: float = 1.0 / 60.0) -> StepInfo:
+    @deciding(lambda sim: sim._processor.decisions())
+    def step(self, frame_dt: float = 1.0 / 60.0, *, quality: int | None = None,
+             max_substeps: int | None = None) -> StepInfo:
         """Advance one frame of ``frame_dt`` seconds in CFL-limited substeps (see
-        engine.schedule); returns what was done. ``time`` grows by ``info.simulated``."""
+        engine.schedule); returns what was done. ``time`` grows by ``info.simulated``.
+        ``quality`` (a level of engine/frame_budget.py's ladder) and ``max_substeps`` force
+        this frame's, in place of the frame budget's choice and the configured cap."""
         frame_dt = checks.number("frame_dt", frame_dt, non_negative=True)
-        return self._processor.process(frame_dt)     # it runs in the body's world itself
+        return self._processor.run(frame_dt, quality, max_substeps)   # in the body's world
 
     def tick(self, name: str, dt: float = 0.0):
         """Run the one system ``name`` (a key of systems.REGISTRY) once, in this simulation's
@@ -320,6 +326,10 @@ class Simulation(GameAPI):
     timings = property(lambda self: dict(self._processor.timings),
                        doc="{system name: ms spent in it during the last step()}.")
     last_step = property(lambda self: self._processor.last_step, doc="StepInfo of the last step().")
+    budget_ms = property(lambda self: self._processor.budget.budget_ms,
+                         lambda self, ms: self._processor.budget.set(ms),
+                         doc="Milliseconds of simulation a frame may take, or None "
+                             "(engine/frame_budget.py).")
 
     @property
     def substep_length(self) -> float:

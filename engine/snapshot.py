@@ -90,7 +90,9 @@ def take(sim) -> Snapshot:
                  "dead": sorted(esper._dead_entities), "entities": entities}
     p = sim._processor
     clock = {"time": p.time, "carried": p.carried, "frame_dt": p.frame_dt,
-             "last_step": list(p.last_step), "timings": [[k, v] for k, v in p.timings.items()]}
+             # the first four fields: quality and density_error are the frame budget's, which
+             # belongs to the machine (engine/frame_budget.py)
+             "last_step": list(p.last_step)[:4], "timings": [[k, v] for k, v in p.timings.items()]}
     facade = {"effects": list(sim._effects.names),
               "stirrer_entity": sim._effects._stirrer_entity,
               "materials": [_material(m) for m in sim._materials.list],

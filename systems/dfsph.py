@@ -81,6 +81,24 @@ class DFSPH:
     # wall seconds and particle-passes of each kind of pass since the last read (benchmarks)
     pass_seconds: dict = field(default_factory=dict)
 
+    def quality_ladder(self):
+        """The frame budget's levels (engine/frame_budget.py): both tolerances doubled a level,
+        three times, never above 3 % (unless configured so), and at most one iteration a solve
+        at least (none made the pool boil). The relative costs are a guess, which the budget's
+        measurements replace once it visits a level. Measured on the stirred 5k pool, 120
+        frames: accurate (0.1 %) 22.2 ms a frame, at 0.2 % 18.0; balanced (1 %, at least 2
+        iterations) 10.5 ms, at 2 % and at least 1 iteration 10.0."""
+        levels = []
+        for k, factor in enumerate((1.0, 2.0, 4.0, 8.0)):
+            values = {"tolerance": max(self.tolerance, min(3.0, self.tolerance * factor)),
+                      "divergence_tolerance": max(self.divergence_tolerance,
+                                                  min(3.0, self.divergence_tolerance * factor)),
+                      "min_iterations": self.min_iterations if k == 0 else min(self.min_iterations, 1)}
+            if k and levels[-1][0] == values:
+                break
+            levels.append((values, 1.0 - 0.15 * k))
+        return levels
+
     OPTIONS = ("tolerance", "max_iterations", "divergence_tolerance", "divergence_iterations",
                "pair_data", "warm_start", "min_iterations")
     # CFL on √(2 g H) + |v|max, not |v|max alone: measured here, a 1 m pool at 2 cm spacing

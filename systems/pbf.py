@@ -136,6 +136,19 @@ class PBF:
     def record(self, name, kind, seconds, particle_passes):
         record_pass(self.pass_seconds, name, kind, seconds, particle_passes)
 
+    def quality_ladder(self):
+        """The frame budget's levels (engine/frame_budget.py), each with its cost per substep
+        relative to level 0 (a substep costs about one iteration besides its iterations): one
+        Jacobi iteration fewer a level, down to two, plain Jacobi. Measured on the stirred 8k
+        pool (fast preset, 300 frames): 3 iterations with Chebyshev 10.7 ms a frame at 2.5 %
+        compression; 2 plain 9.3 ms at 5.8 %; 2 with Chebyshev ρ 0.8 (its last ω 1.47
+        overshoots) and 1 plain both stirred the water up until it needed 3.5 substeps a frame,
+        15.9 and 13.2 ms."""
+        k = self.iterations
+        levels = [({"iterations": k, "chebyshev": self.chebyshev}, 1.0)]
+        levels += [({"iterations": i, "chebyshev": 0.0}, (1 + i) / (1 + k)) for i in range(k - 1, 1, -1)]
+        return levels
+
     def chebyshev_omega(self, k):
         """Wang 2015's ω for iteration k (eq. 12, delay S = 1: a delay of 2 measured worse):
         1, then 2/(2 − ρ²), then 4/(4 − ρ² ω) each iteration. Iteration k moves each particle
