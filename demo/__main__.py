@@ -60,11 +60,12 @@ def main(argv=None):
         os.environ["SDL_VIDEODRIVER"] = "dummy"
         os.environ["SDL_AUDIODRIVER"] = "dummy"
     os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
-    from demo.app import DemoApp, Recorder, StirPath, demo_scene
+    from demo.app import DEMO_SCENES, DemoApp, Recorder, StirPath, demo_scene
     from demo.progress import Progress
     from engine import SnapshotError
     from engine.replay import state_digest
     from engine.scene_file import SceneError
+    from engine.warm_up import cache_is_cold, warm_up
     try:
         scene = demo_scene(args.scene, args.dim)
         stir = StirPath.parse(args.stir, args.stir_speed) if args.stir else None
@@ -77,6 +78,10 @@ def main(argv=None):
         overrides["spacing"] = args.spacing
     if args.budget_ms:
         overrides["budget_ms"] = args.budget_ms
+    if args.replay is None and cache_is_cold():     # a first run: compile in two processes
+        _, name, options = DEMO_SCENES[scene]
+        print("first run: compiling the kernels (numba caches them for the next run)")
+        warm_up(name, also=("demo.render:warm_up_kernels",), **dict(options, **overrides))
     try:
         app = DemoApp(scene, size=args.size, overrides=overrides, stir_path=stir,
                       view=args.view, record_inputs=args.record_inputs, replay=args.replay)

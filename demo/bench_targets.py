@@ -158,26 +158,31 @@ def first_frame(particles=20000):
 
 
 WARM_UP = """
-import json, time
+import json, os, time
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 import engine
 from engine import scenes
-warming = engine.warm_up("pool") if {loading} >= 0 else None
+from demo.bench_targets import _render_setup
+warming = (engine.warm_up("pool", also=("demo.render:warm_up_kernels",))
+           if {loading} >= 0 else None)
 time.sleep(max({loading}, 0))                # the game's loading screen
 t0 = time.perf_counter()
 sim = scenes.build("pool", particles={n})
+screen, camera, tank, renderer = _render_setup(sim)
 sim.step(1 / 60)
+renderer.draw(screen, sim.positions, sim.velocities, camera, sim.spacing, tank)
 first = time.perf_counter() - t0
 ended = warming is not None and warming.done()
 if warming is not None:
     warming.wait()
-print(json.dumps(dict(first_step=first, warm_up_ended=ended, warm_up_s=warming and warming.seconds)))
+print(json.dumps(dict(first_frame=first, warm_up_ended=ended, warm_up_s=warming and warming.seconds)))
 """
 
 
-def warm_up_rows(particles=20000, loading=(-1, 0, 10, 30)):
+def warm_up_rows(particles=20000, loading=(-1, 0, 10, 20)):
     """For each loading-screen length (s; -1: no warm-up at all), a fresh process on an empty
-    numba cache: engine.warm_up("pool"), the loading screen, then the seconds the first step
-    of the pool at ``particles`` takes."""
+    numba cache: engine.warm_up("pool") with the renderer's kernels, the loading screen, then
+    the seconds to the first rendered frame of the pool at ``particles`` (build, step, draw)."""
     rows = []
     for seconds in loading:
         with tempfile.TemporaryDirectory() as cache:
@@ -188,13 +193,13 @@ def warm_up_rows(particles=20000, loading=(-1, 0, 10, 30)):
 
 
 def print_warm_up(rows):
-    print("first step of the 20k pool in a fresh process, empty numba cache, after engine.warm_up"
-          "('pool') and a loading screen of L s:")
+    print("first rendered frame of the 20k pool in a fresh process, empty numba cache, after "
+          "engine.warm_up('pool', also=renderer) and a loading screen of L s (s after it):")
     for r in rows:
         what = "no warm-up" if r["loading_s"] < 0 else f"L = {r['loading_s']:4.0f} s"
         note = "" if r["loading_s"] < 0 else (f"   (warm-up {'had ended' if r['warm_up_ended'] else 'still running'}"
                                                f", {r['warm_up_s']:.1f} s in all)")
-        print(f"   {what:12s} first step {r['first_step']:5.1f} s{note}")
+        print(f"   {what:12s} first frame {r['first_frame']:5.1f} s{note}")
 
 
 MEMORY = """

@@ -147,6 +147,16 @@ class MetaballRenderer:
             del pixels                                         # unlocks the surface
 
 
+def warm_up_kernels():
+    """Compile the renderer's kernels: one small frame drawn off screen (for engine.warm_up's
+    ``also``, in a process that shows nothing)."""
+    surface = pygame.Surface((64, 48), depth=32)
+    positions = np.random.default_rng(0).random((64, 2))
+    camera = Camera.fit((0.0, 0.0), (1.0, 1.0), surface.get_size())
+    MetaballRenderer().draw(surface, positions, np.zeros_like(positions), camera, 0.05,
+                            surface.get_rect())
+
+
 @numba.njit(parallel=True, fastmath=True, cache=True)
 def splat(pos, vel, to_cells, radius, weight, field, total, threshold, active, depth, room):
     """Each thread splats a slab of particles into its private field[t] (0: density,

@@ -5,8 +5,16 @@ a time: the stirred 20,000-particle pool (fast preset) spends about 24 s of its 
 compiling, 11 s of it PBF's two pair passes (``python -m demo.bench --targets``, item 5, lists
 where it goes). ``engine.warm_up(scene, **overrides)`` starts a separate Python process that
 builds a small version of the scene (the same dimension, solver, float type and effects, so
-the same kernel signatures) and steps it two frames, so that every kernel lands in numba's
-on-disk cache (all of Flot's kernels are ``cache=True``). It returns at once with a handle.
+the same kernel signatures) and runs it, so that every kernel lands in numba's on-disk cache
+(all of Flot's kernels are ``cache=True``). It returns at once with a handle.
+
+The order splits the work with a game that starts stepping at once. The game compiles a
+frame's kernels in the schedule's order, then its renderer's. The child compiles first what
+the game needs last: the functions named in ``also`` (``"module:function"``, imported and
+called in the child only, e.g. ``"demo.render:warm_up_kernels"``, a renderer's or the game's
+own kernels), then one substep's systems in reverse order (``sim.tick``; out of order a
+system may raise, after its kernel compiled), then two frames of a new copy (``sim.step``)
+for whatever that left. Where the two meet, both compile the same kernel.
 
 A process, not a thread: numba compiles while holding the GIL, so a thread would stall the
 game's loading screen, where a process leaves it its own core. When the game's Simulation first
@@ -19,12 +27,15 @@ for any thread count, and the game keeps the other cores.
 ``python -c "import engine; engine.warm_up('pool', preset='fast').wait()"`` does the same from
 a shell (an install script, a game's launcher).
 """
+import importlib
 import inspect
 import json
 import os
 import subprocess
 import sys
 import time
+
+from systems.core.grid import build_neighbour_lists
 
 from . import scenes
 
@@ -64,32 +75,57 @@ class WarmUp:
         return self.process.stderr.read().decode(errors="replace")
 
 
-def warm_up(scene: str = "pool", /, **overrides) -> WarmUp:
+def warm_up(scene: str = "pool", /, *, also: tuple[str, ...] = (), **overrides) -> WarmUp:
     """Start compiling the kernels of ``scenes.build(scene, **overrides)`` in a background
-    process (at ``SMALL`` particles where the scene's builder takes ``particles``). The
-    arguments must be JSON (numbers, strings, lists); they are checked here, before it starts."""
+    process (at ``SMALL`` particles where the scene's builder takes ``particles``), and of the
+    ``also`` functions ("module:function", called first). The overrides must be JSON
+    (numbers, strings, lists); the arguments are checked here, before it starts."""
     known = set(scenes.names())
     if scene not in known and not str(scene).endswith(".toml"):
         raise ValueError(f"unknown scene {scene!r}; known: {sorted(known)}")
+    for name in also:
+        if not isinstance(name, str) or name.count(":") != 1 or not all(name.split(":")):
+            raise ValueError(f"warm_up: also takes 'module:function' names, got {name!r}")
     try:
         encoded = json.dumps(overrides)
     except TypeError as e:
         raise TypeError(f"warm_up: the overrides must be JSON values ({e})") from None
     env = dict(os.environ, FLOT_THREADS="1")
-    code = "import sys; from engine.warm_up import run; run(sys.argv[1], sys.argv[2])"
-    process = subprocess.Popen([sys.executable, "-c", code, str(scene), encoded], env=env,
-                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    code = "import sys; from engine.warm_up import run; run(*sys.argv[1:])"
+    process = subprocess.Popen([sys.executable, "-c", code, str(scene), encoded, *also],
+                               env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     return WarmUp(process, time.perf_counter())
 
 
-def run(scene: str, encoded: str) -> None:
-    """The child's work: build the scene (``encoded``: its overrides as JSON) small, step it
-    two frames."""
+def cache_is_cold() -> bool:
+    """Whether numba's cache holds no neighbour-list kernel yet (every scene runs one): a first
+    run, when a warm-up pays. Read from numba's cache index file, a detail of numba's; where
+    that cannot be read, True."""
+    try:
+        index = build_neighbour_lists._cache._cache_file._index_path  # type: ignore[attr-defined]
+        return not os.path.exists(index)
+    except AttributeError:
+        return True
+
+
+def run(scene: str, encoded: str, *also: str) -> None:
+    """The child's work: the ``also`` functions, then the scene (``encoded``: its overrides as
+    JSON) built small, its substep's systems in reverse order, and two frames."""
+    for name in also:
+        module, function = name.split(":")
+        getattr(importlib.import_module(module), function)()
     overrides = json.loads(encoded)
     builder = scenes.SCENES.get(scene)
     if builder is not None and "particles" in inspect.signature(builder).parameters:
         overrides["particles"] = min(int(overrides.get("particles", SMALL)), SMALL)
     sim = scenes.build(scene, **overrides)
+    for system in reversed(sim.processor.systems):
+        try:          # out of order a system may meet what it never does (ρ = 0): compiled anyway
+            sim.tick(system.name, 1 / 120)
+        except (ArithmeticError, ValueError):
+            pass
+    sim.close()
+    sim = scenes.build(scene, **overrides)        # a state the systems ran in order
     for _ in range(2):
         sim.step(1 / 60)
     sim.close()

@@ -11,18 +11,20 @@ import engine
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
-# a fresh process: one frame of the pool, then numba's own count of the kernels it loaded from
-# the cache (hits) and compiled (misses), over every kernel of systems/
+# a fresh process: one frame of the pool, drawn, then numba's own count of the kernels it loaded
+# from the cache (hits) and compiled (misses), over every kernel of systems/ and demo.render
 CHECK = """
 import json, sys
 import numba
+from demo.render import warm_up_kernels
 from engine import scenes
 sim = scenes.build("pool", particles=300)
 sim.step(1 / 60)
+warm_up_kernels()
 hits = misses = 0
 missed = []
 for name, module in list(sys.modules.items()):
-    if not name.startswith("systems"):
+    if not (name.startswith("systems") or name == "demo.render"):
         continue
     for attr in vars(module).values():
         if isinstance(attr, numba.core.registry.CPUDispatcher):
@@ -39,14 +41,19 @@ def test_bad_arguments_start_nothing():
         engine.warm_up("no_such_scene")
     with pytest.raises(TypeError, match="JSON"):
         engine.warm_up("pool", particles=object())
+    with pytest.raises(ValueError, match="module:function"):
+        engine.warm_up("pool", also=("demo.render",))
 
 
 @pytest.mark.slow
 def test_a_warm_up_leaves_the_first_step_nothing_to_compile(tmp_path, monkeypatch):
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))      # empty: a cold cache
     monkeypatch.setenv("PYTHONPATH", ROOT)
-    warming = engine.warm_up("pool", particles=200)
+    cold = [sys.executable, "-c", "from engine.warm_up import cache_is_cold; print(cache_is_cold())"]
+    assert subprocess.run(cold, check=True, capture_output=True, text=True).stdout.strip() == "True"
+    warming = engine.warm_up("pool", particles=200, also=("demo.render:warm_up_kernels",))
     assert warming.wait(timeout=600), warming.error()
+    assert subprocess.run(cold, check=True, capture_output=True, text=True).stdout.strip() == "False"
     assert warming.done() and warming.seconds is not None and warming.seconds > 0
     out = subprocess.run([sys.executable, "-c", CHECK], env=dict(os.environ), check=True,
                          capture_output=True, text=True).stdout
