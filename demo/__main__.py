@@ -78,10 +78,11 @@ def main(argv=None):
         overrides["spacing"] = args.spacing
     if args.budget_ms:
         overrides["budget_ms"] = args.budget_ms
+    warming = None
     if args.replay is None and cache_is_cold():     # a first run: compile in two processes
         _, name, options = DEMO_SCENES[scene]
         print("first run: compiling the kernels (numba caches them for the next run)")
-        warm_up(name, also=("demo.render:warm_up_kernels",), **dict(options, **overrides))
+        warming = warm_up(name, also=("demo.render:warm_up_kernels",), **dict(options, **overrides))
     try:
         app = DemoApp(scene, size=args.size, overrides=overrides, stir_path=stir,
                       view=args.view, record_inputs=args.record_inputs, replay=args.replay)
@@ -92,7 +93,11 @@ def main(argv=None):
                  "(add --dim 3)")
     record = Recorder(args.record) if args.record else None
     progress = Progress(args.frames, args.scene) if args.frames else None
-    frames = app.run(args.frames, screenshot=args.screenshot, record=record, progress=progress)
+    try:
+        frames = app.run(args.frames, screenshot=args.screenshot, record=record, progress=progress)
+    finally:
+        if warming is not None:          # the demo ends first: leave no process behind
+            warming.stop()
     if progress is not None:
         progress.close()
     if args.frames:

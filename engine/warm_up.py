@@ -68,6 +68,13 @@ class WarmUp:
         self.done()
         return self.process.returncode == 0
 
+    def stop(self):
+        """End it now if it still runs (a game that quits first): numba writes each cache entry
+        whole, so what it had compiled stays cached."""
+        if self.process.poll() is None:
+            self.process.terminate()
+            self.process.wait()
+
     def error(self) -> str:
         """What the ended warm-up printed on stderr ('' while it runs or if it printed nothing)."""
         if not self.done() or self.process.stderr is None:
