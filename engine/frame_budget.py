@@ -11,9 +11,10 @@ Each frame, before its substeps, the budget picks a **quality level** from the s
 * WCSPH has no iteration to give up: one level.
 
 What that buys is little today, because most of a substep is not iterations (grid, density,
-XSPH, PBF's second grid on x*): on the stirred pool PBF's level 1 costs 0.87 of level 0 and
-DFSPH's 0.8–0.95. A budget below that floor is overrun every frame, and ``last_step`` says
-so (``python -m demo.bench --budget MS``, docs/performance.md).
+XSPH, PBF's second grid on x*): on the stirred pool PBF's level 1 costs 0.86 of level 0,
+DFSPH's cheapest 0.96 of ``balanced`` (already at its two-iteration minimum) and twice
+``accurate``'s tolerance 0.81 of it. A budget below that floor is overrun every frame, and
+``last_step`` says so (``python -m demo.bench --budget MS``, docs/performance.md).
 
 It takes the first level whose predicted cost, substeps × ms per substep, fits 90 % of the
 budget, and the cheapest where none does: that frame goes over the budget. Two ways to be

@@ -4,6 +4,7 @@ One tick, read top to bottom::
 
     FluidProcessor.process(frame_dt)          # once per game frame (esper.process or sim.step)
       in the body's own world:
+        with a frame budget, the solver settings of the frame (engine/frame_budget.py)
         for each substep (CFL-sized, see below):
           for name in SUBSTEP (the solver's pressure systems in place of PRESSURE):
             REGISTRY[name].process(dt)        # systems/<name>.py → its @njit kernel
