@@ -131,8 +131,9 @@ FIRST_FRAME = """
 import json, os, time
 t0 = time.perf_counter()
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
-from engine import scenes
+from engine import scenes, warm_up
 from demo.bench_targets import _render_setup
+warming = warm_up("pool", also=("demo.render:warm_up_kernels",)) if {warm_up} else None
 t1 = time.perf_counter()
 sim = scenes.build("pool", particles={n})
 screen, camera, tank, renderer = _render_setup(sim)
@@ -141,6 +142,8 @@ sim.step(1 / 60)
 t3 = time.perf_counter()
 renderer.draw(screen, sim.positions, sim.velocities, camera, sim.spacing, tank)
 t4 = time.perf_counter()
+if warming is not None:
+    warming.stop()
 print(json.dumps(dict(imports=t1 - t0, scene=t2 - t1, step=t3 - t2, draw=t4 - t3,
                       systems={{k: v / 1e3 for k, v in sim.timings.items()}})))
 """
@@ -148,13 +151,18 @@ print(json.dumps(dict(imports=t1 - t0, scene=t2 - t1, step=t3 - t2, draw=t4 - t3
 
 def first_frame(particles=20000):
     """Seconds to the first rendered frame of a fresh process: numba cache empty (a private
-    NUMBA_CACHE_DIR), then warm (the same directory, filled by the first run)."""
-    code = FIRST_FRAME.format(n=particles)
+    NUMBA_CACHE_DIR), then warm (the same directory, filled by the first run); and cold again,
+    with engine.warm_up (and the renderer's) started as the process starts."""
+    code = FIRST_FRAME.format(n=particles, warm_up=False)
     with tempfile.TemporaryDirectory() as cache:
         env = dict(NUMBA_CACHE_DIR=cache)
         cold, parts = _fresh_process(code, env)
         warm = min(_fresh_process(code, env)[0] for _ in range(2))
-    return dict(particles=particles, cold_s=cold, warm_s=warm, cold_parts=json.loads(parts))
+    with tempfile.TemporaryDirectory() as cache:
+        helped = _fresh_process(FIRST_FRAME.format(n=particles, warm_up=True),
+                                dict(NUMBA_CACHE_DIR=cache))[0]
+    return dict(particles=particles, cold_s=cold, warm_s=warm, cold_warm_up_s=helped,
+                cold_parts=json.loads(parts))
 
 
 WARM_UP = """
@@ -365,7 +373,8 @@ def print_targets(r):
     print(f"5. first frame of a fresh process ({f['particles']} particles, rendered; wall s from "
           f"spawn to exit): cold cache (one run) {cold:.1f} s (target <= {t['cold_s']}: "
           f"{verdict(cold <= t['cold_s'])}), warm (best of 2) {warm:.2f} s (target <= "
-          f"{t['warm_s']}: {verdict(warm <= t['warm_s'])})")
+          f"{t['warm_s']}: {verdict(warm <= t['warm_s'])}); cold with engine.warm_up at the "
+          f"start {f['cold_warm_up_s']:.1f} s ({verdict(f['cold_warm_up_s'] <= t['cold_s'])})")
     c = f["cold_parts"]
     slowest = sorted(c["systems"].items(), key=lambda kv: -kv[1])[:6]
     print(f"   cold, where it goes (s): imports {c['imports']:.1f}, scene {c['scene']:.1f}, first step "
