@@ -2,10 +2,11 @@
 replay repeats its clock-driven decisions."""
 import math
 
+import esper
 import numpy as np
 import pytest
 
-from engine import Simulation, scenes
+from engine import Simulation, embed, scenes
 from engine.replay import replay, state_digest
 from systems.dfsph import DFSPH
 from systems.pbf import PBF
@@ -98,3 +99,12 @@ def test_max_substeps_caps_one_frame():
     assert sim.step(1 / 60).substeps == 2           # the configured cap again
     with pytest.raises(ValueError, match="max_substeps"):
         sim.step(1 / 60, max_substeps=0)
+
+
+def test_the_budget_holds_in_a_games_own_world(game_world):
+    sim = pool(budget_ms=1e-6)
+    embed(sim)
+    for _ in range(3):
+        esper.process(1 / 60)                       # the game's loop, not sim.step
+    assert sim.last_step.quality == 1
+    assert sim.component(PBF).iterations == 3
