@@ -7,6 +7,10 @@ recording of the demo replays it): the body's mass times the change that takes t
 fraction of the way to the pointer's velocity plus the gap to the pointer closed in
 ``CATCH`` seconds, capped at ``MAX_SPEED``. Applied off-centre, it turns the body as a hand
 would; gravity and the water keep acting, so a heavy crate sags on the end of the pull.
+
+In 3D (demo/view3d.py) a press picks the nearest body whose bounding sphere the ray under the
+pointer crosses, and holds it by its centre (no turning), dragged in the plane facing the
+camera at the depth where it was picked.
 """
 import math
 
@@ -51,6 +55,21 @@ class Grab:
                 return True
         return False
 
+    def start_3d(self, sim, eye, ray) -> bool:
+        """Pick up the nearest body of a 3D ``sim`` whose bounding sphere the ray eye + t ray
+        (t > 0) crosses, held by its centre; False if there is none."""
+        best = None
+        for body in sim.bodies:
+            centre = body.position - eye
+            t = float(centre @ ray) / float(ray @ ray)
+            if t > 0.0 and np.linalg.norm(centre - t * ray) <= body.radius:
+                best = (t, body) if best is None or t < best[0] else best
+        if best is None:
+            return False
+        self.body, self.local = best[1], np.zeros(3)
+        self.target = self.last_target = best[1].position
+        return True
+
     def move(self, point):
         self.target = np.asarray(point, float)
 
@@ -62,14 +81,17 @@ class Grab:
         if self.body is None:
             return
         body = self.body
-        c, s = math.cos(body.angle), math.sin(body.angle)
-        r = np.array([c * self.local[0] - s * self.local[1], s * self.local[0] + c * self.local[1]])
-        held = body.position + r
-        point_velocity = body.velocity + body.angular_velocity * np.array([-r[1], r[0]])
+        if len(self.local) == 3:                     # 3D: held by the centre
+            held, point_velocity = body.position, body.velocity
+        else:
+            c, s = math.cos(body.angle), math.sin(body.angle)
+            r = np.array([c * self.local[0] - s * self.local[1], s * self.local[0] + c * self.local[1]])
+            held = body.position + r
+            point_velocity = body.velocity + body.angular_velocity * np.array([-r[1], r[0]])
         pointer_velocity = (self.target - self.last_target) / dt
         self.last_target = self.target
         wanted = pointer_velocity + (self.target - held) / CATCH
-        speed = float(np.hypot(*wanted))
+        speed = float(np.linalg.norm(wanted))
         if speed > MAX_SPEED:
             wanted *= MAX_SPEED / speed
         body.apply_impulse(SHARE * body.mass * (wanted - point_velocity), point=held)

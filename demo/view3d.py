@@ -1,6 +1,7 @@
 """The demo's 3D view: an orbit camera on the tank, the water drawn by demo/render3d.py.
 
-Mouse: left-drag rotates, right-drag pans, the wheel zooms. With Shift held the mouse stirs:
+Mouse: left-drag rotates, right-drag pans, the wheel zooms; a left-drag that starts on a
+floating body grabs it, and releasing throws it (demo/grab.py). With Shift held the mouse stirs:
 Shift+left-drag pushes the water in the plane facing the camera, at the depth of the water
 under the pointer where the drag began (the camera's target depth where there is none);
 Shift+right-drag pulls the water towards the pointer; Shift+wheel sets the stirrer's radius.
@@ -35,6 +36,7 @@ class View3D:
         self.drag = None            # "rotate" | "pan" | "push" | "attract" while a button is held
         self.mouse = None
         self.stir_depth = None
+        self.grab_depth = 0.0       # view depth of the held body when it was picked
 
     def reset(self):
         self.camera.reset()
@@ -51,6 +53,10 @@ class View3D:
                 point, self.stir_depth = stir_point(self.camera, self.renderer, *event.pos, size)
                 app.stir_mode = self.drag
                 app.stir_at = app.stir_last = self._inside(point)
+            elif event.button == 1 and app.grab.start_3d(app.sim, self.camera.eye,
+                                                         self.camera.ray(*event.pos, size)):
+                self.drag = "grab"
+                self.grab_depth = float((app.grab.target - self.camera.eye) @ self.camera.basis()[2])
             else:
                 self.drag = "rotate" if event.button == 1 else "pan"
             return True
@@ -61,6 +67,8 @@ class View3D:
                 self.camera.rotate(dx, dy)
             elif self.drag == "pan":
                 self.camera.pan(dx, dy, size[1])
+            elif self.drag == "grab":
+                app.grab.move(self._inside(self.camera.point_at(*event.pos, size, self.grab_depth)))
             else:
                 point, _ = stir_point(self.camera, self.renderer, *event.pos, size,
                                       depth=self.stir_depth)
@@ -70,6 +78,8 @@ class View3D:
             if self.drag in ("push", "attract"):
                 app.stir_mode = None
                 app.sim.stop_stirring()
+            elif self.drag == "grab":
+                app.grab.release()              # a thrown body flies on with its velocity
             self.drag = None
             return True
         if event.type == pygame.MOUSEWHEEL:

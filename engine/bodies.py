@@ -52,6 +52,7 @@ class Body:
     inertia = property(lambda self: self._get("inertia"),
                        doc="Moment of inertia (kg m²); in 3D the principal moments, body frame.")
     volume = property(lambda self: self._get("volume"), doc="m³ (area, m², in 2D).")
+    radius = property(lambda self: self._get("radius"), doc="Bounding radius about the centre (m).")
     force = property(lambda self: self._get("fluid_force"),
                      doc="The water's force on the body in the last substep (N).")
     torque = property(lambda self: self._get("fluid_torque"),

@@ -205,3 +205,23 @@ def test_the_3d_view_draws_the_floating_bodies_where_they_are():
     ball = app.sim.bodies[2]
     x, y, _ = app.view3d.camera.project([ball.position], (480, 320))[0]
     assert wood.sum() > 500 and wood[int(x), int(y)]          # the ball's disc, at the ball
+
+
+def test_in_the_3d_view_a_left_drag_on_a_body_grabs_it_and_releasing_throws_it():
+    app = DemoApp(demo_scene("crates_3d"), size=(640, 360))
+    app.run(frames=60)                                    # the bodies land
+    size, camera = app.screen.get_size(), app.view3d.camera
+    before = {b.id: b.position for b in app.sim.bodies}
+    x, y, _ = (int(v) for v in camera.project([app.sim.bodies[0].position], size)[0])
+    pygame.event.post(mouse(pygame.MOUSEBUTTONDOWN, (x, y)))
+    for k in range(1, 11):        # straight up the screen, 1/6 s (about 0.2 m: short of the lid)
+        pygame.event.post(mouse(pygame.MOUSEMOTION, (x, y - 3 * k)))
+        app.frame()
+    body = app.grab.body                                  # the nearest under the pointer
+    assert body is not None and app.view3d.drag == "grab"
+    assert app.sim.stirrer is None and camera.yaw == camera.home[2]    # held: no stir, no turn
+    assert body.position[1] > before[body.id][1] + 0.1    # lifted
+    pygame.event.post(mouse(pygame.MOUSEBUTTONUP, (x, y - 30)))
+    app.frame()
+    assert not app.grab.active
+    assert body.velocity[1] > 0.5                         # it flies on, thrown upwards
