@@ -324,7 +324,7 @@ class DemoApp:
             bottom += "   |   1-0 scenes  Tab 2D/3D  space pause  R reset  H hud"
         lines = [top, bottom]
         if self.view3d is not None:
-            lines.append(self.view3d.hud_line() + "   |   drag rotate, right-drag pan, wheel zoom,"
+            lines.append(self.view3d.hud_line() + "   |   drag rotate (a body: grab), right-drag pan, wheel zoom,"
                          " Shift stirs, V side view")
         for k, text in enumerate(lines):
             self.screen.blit(self.font.render(text, True, HUD_TEXT), (10, 4 + 20 * k))
