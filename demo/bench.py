@@ -14,6 +14,7 @@ Modes (one per run):
     python -m demo.bench --bodies                # floating boxes (demo/bench_bodies.py)
     python -m demo.bench --budget MS             # a frame budget on the pool (bench_budget.py)
     python -m demo.bench --warm-up               # first step after engine.warm_up, cold cache
+    python -m demo.bench --lists                 # lasting neighbour lists (bench_lists.py)
 
 Kernel compilation (or the numba cache load) happens in a warm-up run on a small scene first
 and is reported as ``compile_s``, excluded from every other figure.
@@ -84,6 +85,7 @@ def parse_args(argv=None):
     p.add_argument("--budget", type=float, metavar="MS", help="the pool with a budget of MS")
     p.add_argument("--preset", default="fast", help="with --budget: the pool's preset")
     p.add_argument("--warm-up", action="store_true", help="the 20k pool after engine.warm_up")
+    p.add_argument("--lists", action="store_true", help="lasting neighbour lists against none")
     p.add_argument("--rows", default=None,
                    help="with --drops: the table's rows to run, by number, e.g. 1,4 or 1-3,11 "
                    "(default: all 13, 10-15 min on the 2-core machine unshared; 1-11 about 2 min;"
@@ -354,6 +356,10 @@ def main(argv=None):
     if args.budget is not None:
         from demo.bench_budget import print_rows, run as budget_rows
         return print_rows(budget_rows(args.particles, args.budget, args.preset, 5 * args.frames))
+    if args.lists:
+        from demo.bench_lists import run as list_rows
+        count = args.particles if any(a.startswith("--particles") for a in argv) else 5000
+        return _json(args, list_rows(count, out=None if args.json else _print_now))
     if args.warm_up:
         from demo.bench_targets import print_warm_up, warm_up_rows
         return print_warm_up(warm_up_rows())

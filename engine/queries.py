@@ -42,9 +42,11 @@ The simulation's ``CellGrid`` describes rows 0..sorted_rows-1 as sorted at the s
 last substep; they have drifted since by at most the fastest speed times the longest substep
 the stepper could have taken (``_reach``: under a cell at the CFL numbers in use, more after a
 sudden kick), so a point scans 1 + that many cells each way (at least 2) and a region its cells
-widened as much. PBF sorts the grid once more, on its predicted positions x*, without
-reordering the rows: its cells then hold rows ``grid.order[k]``, which have moved since by at
-most PBF's corrections (iterations × CORRECTION_CAP × h). Rows added since the sort
+widened as much; with lasting neighbour lists (``ListSkin``) the rows are sorted only when the
+lists are built, and may have drifted half the skin more. PBF sorts the grid once more, on its
+predicted positions x*, without reordering the rows (``grid.indirect``): its cells then hold
+rows ``grid.order[k]``, which have moved since by at most PBF's corrections (iterations ×
+CORRECTION_CAP × h). Rows added since the sort
 (``sorted_rows..count-1``) are checked one by one. Where ``sorted_rows`` is −1 (before the
 first step, after rows were removed) the query counting-sorts the current positions into
 arrays of its own (systems.core.grid.sort_by_cell), kept in ``_PRIVATE`` for that CellGrid
@@ -60,8 +62,8 @@ import numpy as np
 
 from systems.core import checks
 from systems.core.components import (WCSPH, CellGrid, Density, Domain, Fluid, Gravity, Kernel,
-                                     Mass, Material, Phase, Position, Pressure, StepControl,
-                                     Velocity)
+                                     ListSkin, Mass, Material, Phase, Position, Pressure,
+                                     StepControl, Velocity)
 from systems.core.grid import INDEX, sort_by_cell
 from systems.core.query import (amount_in_cells, cell_volume_per_rest_volume, sample_points,
                                 surface_columns, wetness_scale)
@@ -184,12 +186,13 @@ def _grid(sim) -> tuple:
     if 0 <= grid.sorted_rows <= n and grid.start[-1] == grid.sorted_rows:
         _PRIVATE.pop(grid, None)
         pbf = sim.components_of(PBF)
-        if pbf is not None:       # PBF re-sorts x* last, through grid.order, rows unmoved
+        if pbf is not None and grid.indirect:   # PBF re-sorted x* last, through grid.order
             drift_cells = pbf.iterations * CORRECTION_CAP
             return (grid.start, grid.order, True, grid.sorted_rows, n, *common,
                     max(2, 1 + math.ceil(drift_cells - 1e-9)))
+        skin = sim.components_of(ListSkin)      # rows unsorted for as long as its lists last
         return (grid.start, np.zeros(0, INDEX), False, grid.sorted_rows, n, *common,
-                _reach(sim))
+                _reach(sim, 0.5 * skin.skin if skin is not None else 0.0))
     pos = sim.component(Position).data
     key = _state_key(sim, pos, n, fluid.next_id)
     cached = _PRIVATE.get(grid)
@@ -211,11 +214,12 @@ def _state_key(sim, pos, n, next_id) -> tuple:
     return (id(pos), n, next_id, sim.time, rows.tobytes())
 
 
-def _reach(sim) -> int:
+def _reach(sim, unsorted=0.0) -> int:
     """Cells a point scans each way on the simulation's grid: 1 for the kernel's own reach
     plus the cells a particle may have drifted since the sort. The last substep lasted at most
     max_dt, λ h / (signal speed) and λ √(h / |g|) (engine.schedule.substep_limit), and moved
-    particles at most at the fastest speed Integrate reported."""
+    particles at most at the fastest speed Integrate reported; lasting neighbour lists let
+    rows drift ``unsorted`` (half their skin) before it."""
     control = sim.component(StepControl)
     h = sim.component(Kernel).h
     dt = control.max_dt
@@ -227,7 +231,7 @@ def _reach(sim) -> int:
     g = float(np.linalg.norm(gravity.vector)) if gravity is not None else 0.0
     if g > 0.0:
         dt = min(dt, control.cfl * math.sqrt(h / g))
-    drift = control.max_speed * dt
+    drift = control.max_speed * dt + unsorted
     cells = int(np.max(sim.component(CellGrid).dims))
     if not math.isfinite(drift) or drift / h >= cells:
         return cells

@@ -20,6 +20,11 @@ from .schedule import SOLVERS, solver_settings_class
 
 STANDARD_GRAVITY = 9.81          # m/s²
 STATE_EQUATIONS = {"linear": 1.0, "tait": 7.0}     # name → γ of p = c²ρ0/γ ((ρ/ρ0)^γ − 1)
+# the neighbour lists' skin (fraction of h) a solver gets unless told (systems/neighbour_grid.py):
+# where a substep moves particles a small part of h (WCSPH's sound-speed steps) lists last
+# tens of substeps; at DFSPH's and PBF's CFL steps the stirred pool rebuilt them every one or
+# two and gained nothing (docs/performance.md, "Lists that last")
+LIST_SKIN = {"wcsph": 0.2}
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,12 +54,13 @@ class Settings:
     dtype: type
     xsph: float
     capacity: int
+    list_skin: float                # neighbour lists' skin, in units of h (0: rebuilt every substep)
 
 
 def resolve(dim, domain, spacing, solver, preset, h, material, gravity, cfl, max_substeps,
             max_dt, state_equation, sound_speed, artificial_viscosity, restitution, friction,
             density_kernel, solver_options, xsph, capacity, viscosity_solver, dtype,
-            viscosity) -> Settings:
+            viscosity, list_skin=None) -> Settings:
     """Check ``Simulation``'s arguments (see its docstring) and fill in what was not given:
     a knob given explicitly wins over the preset's, the preset's over the solver's default."""
     if dim not in (2, 3) or isinstance(dim, bool):
@@ -114,6 +120,9 @@ def resolve(dim, domain, spacing, solver, preset, h, material, gravity, cfl, max
     if xsph is None:
         xsph = 0.0 if solver == "wcsph" else 0.02
     xsph = checks.number("xsph", xsph, non_negative=True)
+    if list_skin is None:
+        list_skin = LIST_SKIN.get(solver, 0.0)
+    list_skin = checks.number("list_skin", list_skin, non_negative=True, maximum=1.0)
     return Settings(dim=dim, box=box, spacing=spacing, h=h, solver=solver, preset=preset,
                     cfl=cfl, max_substeps=max_substeps, max_dt=max_dt,
                     min_dt=min(defaults["min_dt"], max_dt), solver_settings=settings,
@@ -121,4 +130,4 @@ def resolve(dim, domain, spacing, solver, preset, h, material, gravity, cfl, max
                     sound_speed=sound_speed, artificial_viscosity=alpha,
                     restitution=restitution, friction=friction, density_code=density_code,
                     viscosity_solver=viscosity_solver, viscosity=viscosity, dtype=float_type,
-                    xsph=xsph, capacity=capacity)
+                    xsph=xsph, capacity=capacity, list_skin=list_skin)

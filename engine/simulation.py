@@ -19,7 +19,7 @@ from collections.abc import Callable
 import numpy as np
 
 from systems.core import checks
-from systems.core.components import WCSPH, BoundaryParticles, Stirrer
+from systems.core.components import WCSPH, BoundaryParticles, ListSkin, Stirrer
 from systems.core.query import cell_volume_per_rest_volume
 from systems.registry import REGISTRY
 from systems.viscosity_force import attach_viscosity, viscosity_components
@@ -48,9 +48,8 @@ class Simulation(GameAPI):
     preset : "fast", "balanced" or "accurate" (engine.presets): a solver with its settings;
         any of cfl, max_substeps, max_dt, solver_options given too overrides it. With
         neither solver nor preset: ``engine.presets.DEFAULT_PRESET`` ("fast", game water).
-    material : the body's own fluid, a name of ``systems.core.materials.MATERIALS`` or a
-        FluidMaterial: what blocks are made of unless ``add_block(material=...)`` names another
-        (several materials share the body, its neighbour grid and its solver, and interact).
+    material : the body's own fluid (a name of systems.core.materials.MATERIALS or a
+        FluidMaterial); ``add_block(material=...)`` may add others, which share its solver.
     gravity : vector (m/s²); default 9.81 down axis 1.
     cfl : λ in dt ≤ λ h / (c + |v|max), with h the support radius (c = 0 for DFSPH and PBF).
         Defaults: WCSPH 0.15 (stable to about 0.2), DFSPH 0.4, PBF 0.5.
@@ -68,20 +67,19 @@ class Simulation(GameAPI):
     restitution, friction : wall collision response (see systems.collision).
     density_kernel : "spiky" (default, consistent with the spiky pressure gradient) or "poly6"
         (Müller et al. 2003's choice; measured unstable in confined water, see systems.core.kernels).
-    xsph : XSPH velocity smoothing strength c (systems/xsph.py); default 0.02 for DFSPH and
-        PBF, 0 (off: WCSPH has artificial viscosity) for WCSPH.
-    viscosity : simulate the materials' viscosity (default True; scene files turn it on with
-        an ``[effects.viscosity]`` table, see engine.scene_file).
+    xsph : XSPH smoothing strength c (systems/xsph.py); DFSPH and PBF 0.02, WCSPH 0 (off).
+    viscosity : simulate the materials' viscosity (default True; engine.scene_file for files).
     viscosity_solver : "auto" (default), "explicit" or "implicit". Explicit viscosity
         (systems/viscosity_force.py) is cheap but stable only for dt ≤ 0.125 h² ρ0/μ, a limit
         the substeps then obey; implicit (systems/viscosity_implicit.py, Weiler et al. 2018)
         costs a CG solve per substep and has no limit. "auto" picks explicit when its limit is
-        no shorter than the substep the scene takes anyway (see systems/viscosity_force.py); with several
-        materials, for the most viscous.
-    dtype : "float64" (default) or "float32" for positions, velocities, masses, densities,
-        pressures and accelerations (solver scratch stays float64): half the memory;
-        aggregates agree within the stability suite's stated tolerance (tests/test_stability.py).
+        no shorter than the substep the scene takes anyway (systems/viscosity_force.py; with
+        several materials, for the most viscous).
+    dtype : "float64" (default) or "float32" for the particle arrays: half the memory, the
+        same aggregates within the stability suite's tolerance (tests/test_stability.py).
     capacity : particle rows to reserve up front (they grow as needed anyway).
+    list_skin : lists within (1 + skin) h kept until a particle moves skin/2 (fraction of h;
+        WCSPH 0.2, else 0: rebuilt each substep; systems/neighbour_grid.py).
     budget_ms : ms of simulation a frame may take, or None (engine/frame_budget.py).
     """
 
@@ -91,11 +89,12 @@ class Simulation(GameAPI):
                  artificial_viscosity=0.02, restitution=0.0, friction=0.0,
                  density_kernel="spiky", solver_options=None, xsph=None, capacity=0,
                  viscosity_solver="auto", dtype="float64", viscosity=True,
-                 budget_ms=None) -> None:
+                 budget_ms=None, list_skin=None) -> None:
         s: Settings = resolve(dim, domain, spacing, solver, preset, h, material, gravity, cfl,
                               max_substeps, max_dt, state_equation, sound_speed,
                               artificial_viscosity, restitution, friction, density_kernel,
-                              solver_options, xsph, capacity, viscosity_solver, dtype, viscosity)
+                              solver_options, xsph, capacity, viscosity_solver, dtype,
+                              viscosity, list_skin)
         self.dim: int = s.dim
         self.spacing: float = s.spacing
         self.h: float = s.h
@@ -127,6 +126,9 @@ class Simulation(GameAPI):
             extra.extend(getattr(s.solver_settings, "particle_arrays", lambda d: [])(s.dim))
         if s.xsph > 0.0:
             extra.append(XSPH(s.xsph))
+        if s.list_skin > 0.0:
+            extra.append(ListSkin.empty(s.list_skin * s.h, self._body.neighbours,
+                                        self._body.boundary_neighbours, s.dim, s.dtype))
         self._body.create(extra, self._processor)
         self._signal.update()
         if s.capacity:
@@ -281,8 +283,7 @@ class Simulation(GameAPI):
         self._body.detach(kind)
 
     def attach(self, component):
-        """Put ``component`` on the fluid's entity (for effects' ``attach``); replaces one of
-        the same type."""
+        """Put ``component`` on the fluid's entity (replacing one of its type): for effects."""
         return self._body.attach(component)
 
     def components_of(self, kind: type):
@@ -293,10 +294,8 @@ class Simulation(GameAPI):
         """The fluid entity's component of type ``kind`` (systems.core.components)."""
         return self._body.component(kind)
 
-    @property
-    def components(self):
-        """The fluid entity's components (for systems and tools that work on them directly)."""
-        return self._body.all_components()
+    components = property(lambda self: self._body.all_components(),
+                          doc="The fluid entity's components (for tools that work on them).")
 
     # --- running -------------------------------------------------------------------------
     @deciding(lambda sim: sim._processor.decisions())

@@ -30,7 +30,7 @@ import numpy as np
 
 from systems.core.components import (Acceleration, BoundaryNeighbours, BoundaryParticles,
                                      CellGrid, Density, Domain, Fluid, FluidNeighbours, Gravity,
-                                     Kernel, Mass, ParticleId, Phase, Position, Pressure,
+                                     Kernel, ListSkin, Mass, ParticleId, Phase, Position, Pressure,
                                      StepControl, Stirrer, Velocity, WCSPH, Walls)
 from systems.core.kernels import DENSITY_KERNELS
 from systems.core.materials import FluidMaterial
@@ -135,6 +135,7 @@ def _settings(sim) -> dict:
     eos, control = sim._eos, body.control
     walls = body.try_component(Walls)
     xsph = body.try_component(XSPH)
+    skin = body.try_component(ListSkin)
     solver_settings = sim._settings if sim.solver != "wcsph" else None
     options = {k: getattr(solver_settings, k) for k in getattr(solver_settings, "OPTIONS", ())}
     kernels = {code: name for name, code in DENSITY_KERNELS.items()}
@@ -154,7 +155,8 @@ def _settings(sim) -> dict:
             "xsph": xsph.strength if xsph is not None else 0.0,
             "viscosity": sim._viscosity_choice is not None,
             "viscosity_solver": sim._viscosity_choice or "auto",
-            "dtype": np.dtype(sim.dtype).name}
+            "dtype": np.dtype(sim.dtype).name,
+            "list_skin": skin.skin / sim.h if skin is not None else 0.0}
 
 
 # --- restoring -------------------------------------------------------------------------------
@@ -317,6 +319,7 @@ def load_snapshot(path, extra: tuple[str, ...] = ()) -> tuple[Snapshot, dict[str
 def build(cls, snap: Snapshot):
     """A new ``cls`` (Simulation) built from ``snap``'s settings with its state restored."""
     settings = dict(snap.meta["settings"])
+    settings.setdefault("list_skin", 0.0)      # saved before lists lasted: rebuilt every substep
     try:
         settings["material"] = FluidMaterial(**settings["material"])
         sim = cls(**settings)

@@ -217,7 +217,7 @@ def check_meta(meta, fmt, version):
         "dim", "domain", "spacing", "solver", "preset", "h", "material", "gravity", "cfl",
         "max_substeps", "max_dt", "state_equation", "sound_speed", "artificial_viscosity",
         "restitution", "friction", "density_kernel", "solver_options", "xsph", "viscosity",
-        "viscosity_solver", "dtype"))
+        "viscosity_solver", "dtype"), ("list_skin",))
     dim = _int("settings.dim", s["dim"], 2, 3)
     _vector("settings.domain", s["domain"], dim, positive=True)
     spacing = _num("settings.spacing", s["spacing"], positive=True)
@@ -246,6 +246,8 @@ def check_meta(meta, fmt, version):
             if not isinstance(value, bool):      # a switch (PBF's pair_data) or a number
                 _num(f"settings.solver_options.{key}", value)
     _num("settings.xsph", s["xsph"], lo=0.0)
+    if "list_skin" in s:           # files from before lasting lists: the solver's default
+        _num("settings.list_skin", s["list_skin"], lo=0.0, hi=1.0)
     if not isinstance(s["viscosity"], bool):
         _fail("settings.viscosity", "must be true or false", s["viscosity"])
     _choice("settings.viscosity_solver", s["viscosity_solver"], VISCOSITY_SOLVERS)

@@ -2,13 +2,18 @@
 
 Reordering every per-particle array by cell keeps neighbours close in memory (the passes that
 follow read them as nearly contiguous runs). All later passes loop over the lists built here.
+A body with a ``ListSkin`` keeps lists that reach h + skin instead and filters each
+substep's lists from them; it sorts, reorders and scans the cells again only when some
+particle has moved half the skin since (LAMMPS's rule).
 """
 import esper
+import numba
 import numpy as np
 
 from systems.core.components import (BoundaryNeighbours, BoundaryParticles, CellGrid, Fluid,
-                               FluidNeighbours, Kernel, ParticleArray, Position)
+                               FluidNeighbours, Kernel, ListSkin, ParticleArray, Position)
 from systems.core.grid import build_neighbour_lists, gather_rows, sort_by_cell
+from systems.core.kernels import separation
 
 
 class NeighbourGrid(esper.Processor):
@@ -19,18 +24,114 @@ class NeighbourGrid(esper.Processor):
     def process(self, dt):
         for ent, (fluid, pos, kernel, grid, fluid_nbrs) in esper.get_components(*self.requires):
             n = fluid.count
-            sort_by_cell(pos.data, n, grid.origin, grid.inv_cell, grid.dims, grid.start,
-                         grid.fill, grid.scratch_cell, grid.order)
-            grid.sorted_rows = n
-            for comp in esper.components_for_entity(ent):
-                if isinstance(comp, ParticleArray) and not comp.recomputed:
-                    reorder(comp, grid, n)
-            h2 = kernel.h * kernel.h
-            fill_lists(pos.data, n, pos.data, grid.start, grid, h2, fluid_nbrs)
             boundary = esper.try_component(ent, BoundaryParticles)
             bnd_nbrs = esper.try_component(ent, BoundaryNeighbours)
+            skin = esper.try_component(ent, ListSkin)
+            h2 = kernel.h * kernel.h
+            if skin is not None and boundary is not None and bnd_nbrs is not None:
+                if not lists_last(skin, pos.data, n, boundary.position):
+                    sort_and_reorder(ent, pos, grid, n)
+                    build_superset(skin, esper.component_for_entity(ent, Position).data, n,
+                                   boundary, grid, kernel.h)
+                else:
+                    skin.reuses += 1
+                pos = esper.component_for_entity(ent, Position)
+                skin.current = True
+                filter_lists(pos.data, n, pos.data, h2, skin.fluid, fluid_nbrs)
+                filter_lists(pos.data, n, boundary.position, h2, skin.walls, bnd_nbrs)
+                continue
+            sort_and_reorder(ent, pos, grid, n)
+            pos = esper.component_for_entity(ent, Position)
+            fill_lists(pos.data, n, pos.data, grid.start, grid, h2, fluid_nbrs)
             if boundary is not None and bnd_nbrs is not None:
                 fill_lists(pos.data, n, boundary.position, boundary.start, grid, h2, bnd_nbrs)
+
+
+def sort_and_reorder(ent, pos, grid, n):
+    """Counting sort of the positions by cell, then every per-particle array in that order."""
+    sort_by_cell(pos.data, n, grid.origin, grid.inv_cell, grid.dims, grid.start,
+                 grid.fill, grid.scratch_cell, grid.order)
+    grid.sorted_rows = n
+    grid.indirect = False
+    for comp in esper.components_for_entity(ent):
+        if isinstance(comp, ParticleArray) and not comp.recomputed:
+            reorder(comp, grid, n)
+
+
+def unsorted_drift(skin, n):
+    """How far rows may be from the cells the grid sorted them into: half the skin while
+    lasting lists hold them unsorted, else 0 (sorted this substep)."""
+    return 0.5 * skin.skin if skin is not None and skin.built_rows == n else 0.0
+
+
+def lists_last(skin, pos, n, wall_pos):
+    """Whether the lists of ``skin`` still hold every pair within h: built for these rows, and
+    no particle or boundary particle moved more than skin/2 since."""
+    if skin.built_rows != n or skin.reference.shape[0] < n or n == 0:
+        return False
+    if skin.wall_reference.shape != wall_pos.shape:
+        return False
+    limit = 0.25 * skin.skin * skin.skin
+    return (largest_move2(pos, skin.reference, n) <= limit
+            and largest_move2(wall_pos, skin.wall_reference, len(wall_pos)) <= limit)
+
+
+def build_superset(skin, pos, n, boundary, grid, h):
+    """Lists within h + skin at the current positions (sorted by cell), kept as the reference."""
+    reach2 = (h + skin.skin) ** 2
+    fill_lists(pos, n, pos, grid.start, grid, reach2, skin.fluid)
+    fill_lists(pos, n, boundary.position, boundary.start, grid, reach2, skin.walls)
+    if skin.reference.shape[0] < pos.shape[0] or skin.reference.dtype != pos.dtype:
+        skin.reference = np.zeros_like(pos)
+    skin.reference[:n] = pos[:n]
+    skin.wall_reference = boundary.position.copy()
+    skin.built_rows = n
+    skin.builds += 1
+
+
+@numba.njit(parallel=True, cache=True)
+def largest_move2(pos, ref, n):
+    """max over rows of |pos − ref|² (a max: the same whatever the thread count)."""
+    most = 0.0
+    for i in numba.prange(n):
+        d2 = 0.0
+        for d in range(pos.shape[1]):
+            t = pos[i, d] - ref[i, d]
+            d2 += t * t
+        most = max(most, d2)
+    return most
+
+
+@numba.njit(parallel=True, cache=True)
+def filter_within(pos, n, other, h2, s_index, s_count, index, count):
+    """Row i's entries of the lists (s_index, s_count) that lie within h now, in their order;
+    returns the longest (as build_neighbour_lists)."""
+    stride = index.shape[1]
+    most = 0
+    for i in numba.prange(n):
+        k = 0
+        for m in range(s_count[i]):
+            j = s_index[i, m]
+            _, _, _, r2 = separation(pos, i, other, j)
+            if k < stride:
+                index[i, k] = j
+            k += r2 < h2
+        count[i] = min(k, stride)
+        most = max(most, k)
+    return most
+
+
+def filter_lists(pos, n, other, h2, superset, nbrs):
+    """nbrs = the pairs of ``superset`` within h; the stride grows (and narrows) as in fill_lists."""
+    if nbrs.count.shape[0] < pos.shape[0]:
+        nbrs.count = np.zeros(pos.shape[0], np.int32)
+    most = filter_within(pos, n, other, h2, superset.index, superset.count, nbrs.index, nbrs.count)
+    fit = int(most + most // 4 + nbrs.headroom)
+    if most > nbrs.index.shape[1]:
+        nbrs.index = np.zeros((nbrs.index.shape[0], fit), np.int32)
+        filter_within(pos, n, other, h2, superset.index, superset.count, nbrs.index, nbrs.count)
+    elif 3 * fit < 2 * nbrs.index.shape[1]:
+        nbrs.index = np.ascontiguousarray(nbrs.index[:, :fit])
 
 
 def reorder(comp, grid, n):
@@ -44,17 +145,22 @@ def reorder(comp, grid, n):
     comp.data = spare
 
 
-def fill_lists(pos, n, other, other_start, grid, h2, nbrs):
+def fill_lists(pos, n, other, other_start, grid, h2, nbrs, drift=0.0):
     """Build nbrs for rows 0..n-1; on overflow grow the stride to fit and build again. A stride
     over 1.5 times what the lists need is narrowed, keeping every list: boundary lists start at
     the fluid stride though only particles at a wall have any, and lists are most of the memory
-    per particle. The stride is the fullest list plus a quarter plus the list type's headroom."""
+    per particle. The stride is the fullest list plus a quarter plus the list type's headroom.
+    ``drift``: how far rows may have moved since the sort (build_neighbour_lists)."""
+    if nbrs.count.shape[0] < pos.shape[0]:
+        nbrs.count = np.zeros(pos.shape[0], np.int32)
+    if nbrs.index.shape[0] < pos.shape[0]:
+        nbrs.index = np.zeros((pos.shape[0], nbrs.index.shape[1]), np.int32)
     most = build_neighbour_lists(pos, n, other, other_start, grid.origin, grid.inv_cell,
-                                 grid.dims, h2, nbrs.index, nbrs.count)
+                                 grid.dims, h2, nbrs.index, nbrs.count, drift)
     fit = int(most + most // 4 + nbrs.headroom)
     if most > nbrs.index.shape[1]:
         nbrs.index = np.zeros((nbrs.index.shape[0], fit), np.int32)
         build_neighbour_lists(pos, n, other, other_start, grid.origin, grid.inv_cell,
-                              grid.dims, h2, nbrs.index, nbrs.count)
+                              grid.dims, h2, nbrs.index, nbrs.count, drift)
     elif 3 * fit < 2 * nbrs.index.shape[1]:
         nbrs.index = np.ascontiguousarray(nbrs.index[:, :fit])

@@ -49,10 +49,10 @@ import numpy as np
 
 from systems.core import checks
 from systems.core.components import (Acceleration, BoundaryNeighbours, BoundaryParticles, CellGrid,
-                               Density, Domain, Fluid, FluidNeighbours, Gravity, Kernel, Mass,
+                               Density, Domain, Fluid, FluidNeighbours, Gravity, Kernel, ListSkin, Mass,
                                Material, Phase, Position, Pressure, StepControl, Velocity)
 from systems.core.grid import gather_rows, scatter_rows, sort_by_cell
-from systems.neighbour_grid import fill_lists
+from systems.neighbour_grid import fill_lists, filter_lists, largest_move2
 from systems.core.kernels import FASTMATH, density_w, fixed_order_mean
 from systems.core.lattice import lattice_sites, lattice_kernel_sum
 from systems.core.pairs import PairData
@@ -96,6 +96,7 @@ class PBF:
     sorted_mass: np.ndarray = field(default_factory=lambda: np.zeros(0))
     sorted_phase: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
     error: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    identity: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
     # wall seconds and particle-passes of each kind of pass since the last read (benchmarks)
     pass_seconds: dict = field(default_factory=dict)
 
@@ -130,6 +131,7 @@ class PBF:
             self.rho_star = np.zeros(capacity, dtype)
             self.sorted_mass = np.zeros(capacity, dtype)
             self.error = np.zeros(capacity, dtype)
+            self.identity = np.arange(capacity, dtype=np.int32)
         if phases and self.sorted_phase.shape[0] < capacity:
             self.sorted_phase = np.zeros(capacity, np.int32)
 
@@ -192,17 +194,35 @@ class PBFConstraints(esper.Processor):
             # neighbours of the predicted positions, on a copy sorted by cell, written into the
             # body's own lists: nothing after this solver in the substep reads those, and the
             # next substep's grid rebuilds them (one set of lists: they are most of the memory)
-            order = grid.order
-            sort_by_cell(x_star, n, grid.origin, grid.inv_cell, grid.dims, grid.start,
-                         grid.fill, grid.scratch_cell, order)
-            gather_rows(x_star, order, n, s.sorted_x)
-            gather_rows(mass.data, order, n, s.sorted_mass)
-            if phase is not None:
-                gather_rows(phase.data, order, n, s.sorted_phase)
             h2 = kernel.h * kernel.h
             bnbrs = esper.component_for_entity(ent, BoundaryNeighbours)
-            fill_lists(s.sorted_x, n, s.sorted_x, grid.start, grid, h2, nbrs)
-            fill_lists(s.sorted_x, n, boundary.position, boundary.start, grid, h2, bnbrs)
+            skin = esper.try_component(ent, ListSkin)
+            x, moved = s.sorted_x, s.moved_x
+            masses = s.sorted_mass
+            phases = s.sorted_phase
+            if (skin is not None and skin.current and skin.built_rows == n
+                    and largest_move2(x_star, skin.reference, n) <= 0.25 * skin.skin ** 2):
+                # the lasting lists hold every pair of x*: filter them, in particle order
+                order = s.identity
+                filter_lists(x_star, n, x_star, h2, skin.fluid, nbrs)
+                filter_lists(x_star, n, boundary.position, h2, skin.walls, bnbrs)
+                x, moved = s.moved_x, s.sorted_x
+                masses = mass.data
+                if phase is not None:
+                    phases = phase.data
+            else:
+                if skin is not None:     # the sort below re-sorts the grid: build anew next
+                    skin.built_rows = -1
+                order = grid.order
+                sort_by_cell(x_star, n, grid.origin, grid.inv_cell, grid.dims, grid.start,
+                             grid.fill, grid.scratch_cell, order)
+                grid.indirect = True
+                gather_rows(x_star, order, n, s.sorted_x)
+                gather_rows(mass.data, order, n, s.sorted_mass)
+                if phase is not None:
+                    gather_rows(phase.data, order, n, s.sorted_phase)
+                fill_lists(s.sorted_x, n, s.sorted_x, grid.start, grid, h2, nbrs)
+                fill_lists(s.sorted_x, n, boundary.position, boundary.start, grid, h2, bnbrs)
             h = kernel.h
             if s.stiffness_scale <= 0.0:
                 s.stiffness_scale = rest_constraint_scale(kernel)
@@ -219,19 +239,18 @@ class PBFConstraints(esper.Processor):
                 pairs.fit(nbrs.count, n, dim + 1, pos.data.dtype)
                 wall_pairs.fit(bnbrs.count, n, dim, pos.data.dtype)
             walls = (boundary.position, boundary.volume, bnbrs.index, bnbrs.count)
-            args = (s.sorted_mass, n, nbrs.index, nbrs.count, walls, h, kernel.density_code,
+            args = (masses, n, nbrs.index, nbrs.count, walls, h, kernel.density_code,
                     kernel.density_constant, kernel.spiky_grad, material.rest_density)
             tables = None
             lambdas, corrections = constraint_lambdas, apply_corrections
             if phase is not None:
-                args = args + (s.sorted_phase, phase.rest_density)
-                tables = (s.sorted_phase, phase.rest_density)
+                args = args + (phases, phase.rest_density)
+                tables = (phases, phase.rest_density)
                 lambdas, corrections = constraint_lambdas_phases, apply_corrections_phases
             args = args + (w_dq, s.tensile_k / s.stiffness_scale, stored,
                            (pairs.start, pairs.values), (wall_pairs.start, wall_pairs.values))
             t1 = time.perf_counter()
             s.record("pbf: predict + grid on x*", "grid", t1 - t0, n)
-            x, moved = s.sorted_x, s.moved_x
             for k in range(s.iterations):
                 t1 = time.perf_counter()
                 lambdas(x, *args, eps, s.lam, s.lam_sum, s.rho_star, k == 0)

@@ -73,11 +73,11 @@ import esper
 import numba
 import numpy as np
 
-from systems.core.components import (Acceleration, CellGrid, Fluid, Mass, NeighbourList,
-                               ParticleArray, Position, StepControl)
+from systems.core.components import (Acceleration, CellGrid, Fluid, ListSkin, Mass,
+                               NeighbourList, ParticleArray, Position, StepControl)
 from systems.core.kernels import FASTMATH, constants, spiky_grad_factor, spiky_gradient
 from systems.core.stages import FORCES
-from systems.neighbour_grid import fill_lists
+from systems.neighbour_grid import fill_lists, unsorted_drift
 
 SUPPORT = 2.0          # the surface terms' kernel support, in units of h
 # a particle's surface weight ramps from 0 to 1 as |∇c| goes from RAMP[0] to RAMP[1] times its
@@ -222,12 +222,14 @@ class SurfaceTensionForce(esper.Processor):
         return sim.attach(st)
 
     def process(self, dt):
-        for _, (fluid, st, pos, mass, acc, grid, nbrs, grad, normal, weight, surface) in \
+        for ent, (fluid, st, pos, mass, acc, grid, nbrs, grad, normal, weight, surface) in \
                 esper.get_components(*self.requires):
             n = fluid.count
             if st.sigma == 0.0 or n == 0:
                 continue
-            fill_lists(pos.data, n, pos.data, grid.start, grid, st.support * st.support, nbrs)
+            drift = unsorted_drift(esper.try_component(ent, ListSkin), n)
+            fill_lists(pos.data, n, pos.data, grid.start, grid, st.support * st.support, nbrs,
+                       drift)
             real = pos.data.dtype.type        # the body's float type: one compiled signature
             c_grad = real(constants(st.support, pos.data.shape[1]).spiky_grad)
             surface_normals(pos.data, n, nbrs.index, nbrs.count, real(st.support), c_grad,

@@ -244,7 +244,9 @@ def digest(sim):
 # its cache, and each case had two digests; now a cold and a warm cache give the same one.
 RECORDED_ON = ("znver4", "0.68.1", "2.4.6")       # llvm host CPU, numba, numpy
 BEFORE = {
-    "wcsph": (lambda: scenes.dam_break(spacing=0.1, solver="wcsph"), {"f1c3071be8cf4ad1"}),
+    # lists rebuilt every substep, as then (lasting lists keep rows in another order)
+    "wcsph": (lambda: scenes.dam_break(spacing=0.1, solver="wcsph", list_skin=0.0),
+              {"f1c3071be8cf4ad1"}),
     "dfsph": (lambda: scenes.dam_break(spacing=0.1, solver="dfsph"), {"e2830f12485a084f"}),
     "pbf": (lambda: scenes.dam_break(spacing=0.1, solver="pbf"), {"cc1c1b9cbb456563"}),
     # float32 pair data rounds each ∇W once (systems/dfsph_kernels.py): these two compute

@@ -215,6 +215,8 @@ class CellGrid:
     # rows 0..sorted_rows-1 are the ones ``start`` describes (set by NeighbourGrid; rows added
     # since lie after them); −1 when rows were removed or replaced since, so ``start`` is stale
     sorted_rows: int = -1
+    # ``start`` describes rows ``order[k]`` (PBF's sort of x*, rows not reordered), not rows k
+    indirect: bool = False
 
 
 @dataclass(eq=False)
@@ -258,6 +260,34 @@ class BoundaryParticles:
     @property
     def moving(self) -> bool:
         return len(self.velocity) == len(self.position) and len(self.velocity) > 0
+
+
+@dataclass(eq=False)
+class ListSkin:
+    """Neighbour lists that last (Verlet lists with a skin, as LAMMPS keeps them): every pair
+    within h + ``skin``, found with a sort by cell at the ``reference`` positions and kept while
+    no particle and no boundary particle has moved more than skin/2 from there, so that no
+    pair can have come within h unseen (systems/neighbour_grid.py). Rows 0..built_rows-1 are
+    in the cell order of that build."""
+    skin: float                  # m beyond h
+    fluid: "NeighbourList"       # pairs within h + skin, rows as ``Position``'s
+    walls: "NeighbourList"
+    reference: np.ndarray        # (capacity, dim) the positions at the build
+    wall_reference: np.ndarray   # (M, dim) the boundary particles' positions at the build
+    built_rows: int = -1         # rows the lists hold; −1: none (build at the next substep)
+    current: bool = False        # valid for the positions of this substep's grid
+    builds: int = 0              # builds and reuses since the body was made (benchmarks)
+    reuses: int = 0
+
+    @classmethod
+    def empty(cls, skin, fluid, walls, dim, dtype):
+        """No lists yet, strides from the body's own lists (``fluid``, ``walls``), ×2 for the
+        wider reach (they grow when they must)."""
+        def like(nbrs):
+            return type(nbrs)(np.zeros((nbrs.index.shape[0], 2 * nbrs.index.shape[1]), np.int32),
+                              np.zeros(nbrs.index.shape[0], np.int32))
+        return cls(float(skin), like(fluid), like(walls), np.zeros((fluid.index.shape[0], dim), dtype),
+                   np.zeros((0, dim), dtype))
 
 
 # --- effects ---------------------------------------------------------------------------------

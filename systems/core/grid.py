@@ -92,18 +92,21 @@ def scatter_rows(src, order, n, dst):
 
 
 @numba.njit(parallel=True, cache=True)
-def build_neighbour_lists(pos, n, other, other_start, origin, inv_cell, dims, h2, index, count):
+def build_neighbour_lists(pos, n, other, other_start, origin, inv_cell, dims, h2, index, count,
+                          drift=0.0):
     """For each of the n rows of ``pos``, the rows j of ``other`` (sorted by cell, cells given by
     ``other_start``) with |x_i − x_j|² < h², in cell order. ``h2`` may exceed the cell size
-    squared: the scan then reaches ⌈h/cell⌉ cells each way. Returns the largest count: when it
-    exceeds the stride of ``index`` the lists are truncated and the caller must grow and rerun."""
+    squared: the scan then reaches ⌈h/cell⌉ cells each way, ⌈(h + drift)/cell⌉ where rows may
+    have left the cells they were sorted into by up to ``drift``. Returns the largest count:
+    when it exceeds the stride of ``index`` the lists are truncated and the caller must grow
+    and rerun."""
     stride = index.shape[1]
     nx = dims[0]
     ny = dims[1]
     three_d = pos.shape[1] == 3
     # cells to scan each way: 1 when h is the cell size (the tolerance keeps rounding of
     # √(h²)/h from asking for a second ring)
-    reach = max(int(math.ceil(math.sqrt(h2) * inv_cell - 1e-9)), 1)
+    reach = max(int(math.ceil((math.sqrt(h2) + drift) * inv_cell - 1e-9)), 1)
     most = 0
     for i in numba.prange(n):
         ix, iy, iz = cell_coords(pos, i, origin, inv_cell, dims)

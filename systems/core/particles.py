@@ -8,8 +8,8 @@ component objects and dtypes, so esper's query cache stays valid and no kernel r
 """
 import numpy as np
 
-from .components import (CellGrid, Domain, Fluid, Mass, NeighbourList, ParticleArray,
-                         ParticleId, Phase, Position, Velocity)
+from .components import (CellGrid, Domain, Fluid, ListSkin, Mass, NeighbourList,
+                         ParticleArray, ParticleId, Phase, Position, Velocity)
 
 
 def _find(components, kind):
@@ -31,9 +31,13 @@ def reserve(components, needed):
         grid.order = np.zeros(new_cap, grid.order.dtype)
         grid.scratch_cell = np.zeros(new_cap, grid.scratch_cell.dtype)
         grid.spares.clear()
-    for nbrs in _find(components, NeighbourList):
+    lasting = [(s.fluid, s.walls) for s in _find(components, ListSkin)]
+    for nbrs in _find(components, NeighbourList) + [n for pair in lasting for n in pair]:
         nbrs.index = np.zeros((new_cap, nbrs.index.shape[1]), np.int32)
         nbrs.count = np.zeros(new_cap, np.int32)
+    for skin in _find(components, ListSkin):
+        skin.reference = np.zeros((new_cap,) + skin.reference.shape[1:], skin.reference.dtype)
+        skin.built_rows = -1
     fluid.capacity = new_cap
 
 
@@ -64,6 +68,7 @@ def append(components, positions, velocities, mass, phase=0):
     _find(components, ParticleId)[0].data[rows] = np.arange(fluid.next_id, fluid.next_id + k)
     fluid.count += k
     fluid.next_id += k
+    _rows_changed(components)
     return k
 
 
@@ -80,7 +85,14 @@ def remove(components, keep):
     fluid.count = kept
     for grid in _find(components, CellGrid):
         grid.sorted_rows = -1          # the rows moved: the cell starts no longer describe them
+    _rows_changed(components)
     return n - kept
+
+
+def _rows_changed(components):
+    """Lasting neighbour lists no longer describe the rows: built anew at the next substep."""
+    for skin in _find(components, ListSkin):
+        skin.built_rows = -1
 
 
 __all__ = ["reserve", "append", "remove"]
