@@ -12,15 +12,17 @@ import time
 from engine import scenes
 from systems.core.components import ListSkin
 
-# (scene, solver, frames): the stirred game pool and the dam break, each solver at its defaults
-CASES = (("pool", "wcsph", 20), ("dam_break", "wcsph", 15), ("pool", "dfsph", 60),
-         ("dam_break", "dfsph", 40), ("pool", "pbf", 120))
+# (scene, solver, frames, dim): the stirred game pool and the dam break, each solver at its
+# defaults, and WCSPH's pool in 3D
+CASES = (("pool", "wcsph", 20, 2), ("dam_break", "wcsph", 15, 2), ("pool", "wcsph", 6, 3),
+         ("pool", "dfsph", 60, 2), ("dam_break", "dfsph", 40, 2), ("pool", "pbf", 120, 2))
 
 
 def run(particles=5000, skins=(0.0, 0.1, 0.2, 0.3), cases=CASES, warm=5, out=print):
     rows = []
-    for scene, solver, frames in cases:
-        sims = [scenes.build(scene, particles=particles, solver=solver, list_skin=s) for s in skins]
+    for scene, solver, frames, dim in cases:
+        sims = [scenes.build(scene, particles=particles, solver=solver, dim=dim, list_skin=s)
+                for s in skins]
         seconds = [0.0] * len(sims)
         substeps = [0] * len(sims)
         for k in range(warm + frames):
@@ -32,7 +34,7 @@ def run(particles=5000, skins=(0.0, 0.1, 0.2, 0.3), cases=CASES, warm=5, out=pri
                     substeps[i] += info.substeps
         for skin, sim, s, m in zip(skins, sims, seconds, substeps):
             lists = sim.components_of(ListSkin)
-            rows.append(dict(scene=scene, solver=solver, particles=sim.count, skin=skin,
+            rows.append(dict(scene=scene, solver=solver, dim=dim, particles=sim.count, skin=skin,
                              ms_per_substep=1e3 * s / m, ns_per_particle=1e9 * s / m / sim.count,
                              substeps_per_frame=m / frames,
                              builds=lists.builds if lists else None,
@@ -45,7 +47,7 @@ def run(particles=5000, skins=(0.0, 0.1, 0.2, 0.3), cases=CASES, warm=5, out=pri
 
 def print_rows(rows, out=print):
     first = rows[0]
-    out(f"{first['scene']} {first['solver']}, {first['particles']} particles "
+    out(f"{first['scene']} {first['solver']} {first['dim']}D, {first['particles']} particles "
         f"({first['substeps_per_frame']:.1f} substeps a frame), the skins alternated in one process:")
     base = first["ns_per_particle"]
     for r in rows:

@@ -48,7 +48,7 @@ def test_help_lists_every_mode():
                           text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     for flag in ("--scene", "--wait-policy", "--render", "--targets", "--quick", "--effects",
-                 "--drops", "--rows", "--json", "--pair-passes", "--pbf-iterations"):
+                 "--drops", "--rows", "--json", "--pair-passes", "--pbf-iterations", "--lists"):
         assert flag in done.stdout, flag
 
 
@@ -93,6 +93,18 @@ def test_a_pass_over_pair_data_is_set_beside_the_cached_pass_probe_where_it_ran(
     assert rows["pbf: position corrections"] == ("force", pytest.approx(28.0 / 68.0))
     rows = pass_table({}, solver, dict(probe, cached=12.0))
     assert rows[0][2:] == ("cached", 12.0, pytest.approx(28.0 / 12.0))
+
+
+def test_the_lists_benchmark_alternates_the_skins_and_counts_builds_and_reuses():
+    from demo import bench_lists
+    lines = []
+    rows = bench_lists.run(300, skins=(0.0, 0.2), cases=(("dam_break", "wcsph", 2, 2),),
+                           warm=1, out=lines.append)
+    plain, lasting = rows
+    assert plain["builds"] is None and plain["skin"] == 0.0
+    assert lasting["builds"] >= 1 and lasting["reuses"] > lasting["builds"]
+    assert plain["substeps_per_frame"] == lasting["substeps_per_frame"] > 0
+    assert "reused" in lines[-1] and "built every substep" in lines[-2]
 
 
 def test_lamb_periods_and_the_measured_period_of_a_sine():
