@@ -29,19 +29,15 @@ class NeighbourGrid(esper.Processor):
             skin = esper.try_component(ent, ListSkin)
             h2 = kernel.h * kernel.h
             if skin is not None and boundary is not None and bnd_nbrs is not None:
-                if not lists_last(skin, pos.data, n, boundary.position):
-                    sort_and_reorder(ent, pos, grid, n)
-                    build_superset(skin, esper.component_for_entity(ent, Position).data, n,
-                                   boundary, grid, kernel.h)
-                else:
+                if lists_last(skin, pos.data, n, boundary.position):
                     skin.reuses += 1
-                pos = esper.component_for_entity(ent, Position)
-                skin.current = True
+                else:                     # reorder swaps each array's data, pos.data too
+                    sort_and_reorder(ent, pos, grid, n)
+                    build_superset(skin, pos.data, n, boundary, grid, kernel.h)
                 filter_lists(pos.data, n, pos.data, h2, skin.fluid, fluid_nbrs)
                 filter_lists(pos.data, n, boundary.position, h2, skin.walls, bnd_nbrs)
                 continue
             sort_and_reorder(ent, pos, grid, n)
-            pos = esper.component_for_entity(ent, Position)
             fill_lists(pos.data, n, pos.data, grid.start, grid, h2, fluid_nbrs)
             if boundary is not None and bnd_nbrs is not None:
                 fill_lists(pos.data, n, boundary.position, boundary.start, grid, h2, bnd_nbrs)

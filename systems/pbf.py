@@ -200,7 +200,7 @@ class PBFConstraints(esper.Processor):
             x, moved = s.sorted_x, s.moved_x
             masses = s.sorted_mass
             phases = s.sorted_phase
-            if (skin is not None and skin.current and skin.built_rows == n
+            if (skin is not None and skin.built_rows == n
                     and largest_move2(x_star, skin.reference, n) <= 0.25 * skin.skin ** 2):
                 # the lasting lists hold every pair of x*: filter them, in particle order
                 order = s.identity

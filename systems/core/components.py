@@ -275,7 +275,6 @@ class ListSkin:
     reference: np.ndarray        # (capacity, dim) the positions at the build
     wall_reference: np.ndarray   # (M, dim) the boundary particles' positions at the build
     built_rows: int = -1         # rows the lists hold; −1: none (build at the next substep)
-    current: bool = False        # valid for the positions of this substep's grid
     builds: int = 0              # builds and reuses since the body was made (benchmarks)
     reuses: int = 0
 
