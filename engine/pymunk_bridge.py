@@ -15,20 +15,20 @@ Flot body (engine/bodies.py): its collider read with ``Poly.get_vertices`` (a ``
 rounds its corners: the outline grows by it, each corner an arc of ``ARC_POINTS``) and
 ``Circle.radius``/``Circle.offset``, its boundary particles sampled like any body's. pymunk
 integrates those bodies, not Flot: Flot sums the water's push (pressure, drag, push-out) on
-each shape into one impulse and one angular impulse and hands them back with
-``Body.apply_impulse_at_world_point`` (the angular part as a couple of two opposite
-impulses). Between pymunk's steps Flot moves a body as pymunk will (symplectic Euler with
-gravity and the water's push, no contacts), and takes pymunk's pose again at the next step.
+each shape into one impulse and one angular impulse and hands them back, divided by the
+step, with ``Body.apply_force_at_world_point`` (the angular part as a couple of two opposite
+forces), so pymunk's contacts see the push as they see gravity. Between pymunk's steps
+Flot moves a body as pymunk will (symplectic Euler with gravity and the water's push, no
+contacts), and takes pymunk's pose again at the next step.
 pymunk keeps gravity, contacts, stacking and joints. Static shapes (``Circle``, ``Poly``,
 ``Segment``, the last as a rectangle at least h thick) become obstacles, so the water stands
 on the game's level; kinematic bodies push the water and take nothing back.
 
 How the clocks meet: a round reads pymunk's poses, steps the water, applies the water's
-impulses and steps the space. ``step(frame_dt)`` runs as many rounds of frame_dt/n as the
+push and steps the space. ``step(frame_dt)`` runs as many rounds of frame_dt/n as the
 water needs substeps (``sim.substep_length``), so pymunk steps with each substep, as Flot's own
-bodies do; ``split=1`` steps pymunk once a frame with the frame's summed impulse.
-docs/bodies.md measures both: once a frame lags the water's push by a frame, and a heavy
-DFSPH box bobs and rocks on the floor.
+bodies do; ``split=1`` steps pymunk once a frame with the frame's summed push, which then
+reaches the body a frame late (docs/bodies.md measures both).
 
 Units: pymunk lengths are ``scale`` units per metre (pixels, say), with y up or, with
 ``y_down``, down from the domain's top; its masses are ``mass_scale`` kg per unit (per metre
@@ -246,8 +246,12 @@ class PymunkCoupling:
         if self.links:
             rigid.place_all(self.sim)
 
-    def push(self):
-        """Hand the impulses the water gave since the last push to the dynamic pymunk bodies."""
+    def push(self, dt=None):
+        """Hand the impulses the water gave since the last push to the dynamic pymunk bodies:
+        as forces (impulse / ``dt``) for the ``space.step(dt)`` that follows, or, without
+        ``dt``, as impulses at once. A force enters pymunk's velocity update with gravity,
+        where its contacts see it; an impulse reaches the position first, and a heavy box
+        on pymunk's floor sank into it (docs/bodies.md)."""
         rows = self.sim.components_of(RigidBodies)
         for link in self.links:
             k = rows.row(link.flot.id)
@@ -256,20 +260,21 @@ class PymunkCoupling:
             rows.frame_angular_impulse[k] = 0.0
             if link.body.body_type != pymunk.Body.DYNAMIC:
                 continue
-            units = self.scale / self.mass_scale
+            units = self.scale / self.mass_scale / (1.0 if dt is None else dt)
+            apply = (link.body.apply_impulse_at_world_point if dt is None
+                     else link.body.apply_force_at_world_point)
             at = self.to_pymunk(rows.position[k])
-            link.body.apply_impulse_at_world_point(
-                (j[0] * units, (-j[1] if self.y_down else j[1]) * units), at)
+            apply((j[0] * units, (-j[1] if self.y_down else j[1]) * units), at)
             turn = self._turn(ang) * units * self.scale / 2.0       # a couple, arms of 1 unit
-            link.body.apply_impulse_at_world_point((0.0, turn), at + (1.0, 0.0))
-            link.body.apply_impulse_at_world_point((0.0, -turn), at - (1.0, 0.0))
+            apply((0.0, turn), at + (1.0, 0.0))
+            apply((0.0, -turn), at - (1.0, 0.0))
 
     def step(self, frame_dt: float, split=None):
         """One frame of water and pymunk, as ``split`` rounds of pull, ``sim.step``, push,
         ``space.step`` of frame_dt/split each. ``split=None`` (the default) takes as many
         rounds as the water needs substeps now (``sim.substep_length``), so pymunk steps
-        with each substep and feels each substep's push; ``split=1`` steps it once a frame with the
-        frame's impulse (cheaper, and unstable for DFSPH: docs/bodies.md)."""
+        with each substep and feels each substep's push; ``split=1`` steps it once a frame with
+        the frame's push (cheaper, a frame late: docs/bodies.md)."""
         if split is None:
             split = min(max(math.ceil(frame_dt / self.sim.substep_length - 1e-9), 1),
                         self.sim.max_substeps)
@@ -279,7 +284,7 @@ class PymunkCoupling:
         for _ in range(split):
             self.pull()
             self.sim.step(dt)
-            self.push()
+            self.push(dt)
             self.space.step(dt)
         return split
 

@@ -227,7 +227,7 @@ def _surface_velocity(k, body_v, body_w, rx, ry, rz):
 
 
 @numba.njit(inline="always", cache=True)
-def _body_frame(angle, k, rot):
+def body_frame(angle, k, rot):
     """Body k's rotation into ``rot`` (3, 3): from its angle in 2D, its quaternion in 3D."""
     if angle.shape[1] == 1:
         c, s = np.cos(angle[k, 0]), np.sin(angle[k, 0])
@@ -237,7 +237,7 @@ def _body_frame(angle, k, rot):
 
 
 @numba.njit(inline="always", cache=True)
-def _local_distance(x, y, z, k, body_x, rot, kind, params, first, last, vertices):
+def local_distance(x, y, z, k, body_x, rot, kind, params, first, last, vertices):
     """Signed distance and world normal of (x, y, z) to body k (rotation ``rot``; 2D: z = 0)."""
     dx = x - body_x[k, 0]
     dy = y - body_x[k, 1]
@@ -299,8 +299,8 @@ def push_out(pos, vel, mass, n, near, dt, body_x, angle, body_v, body_w, radius,
             ez = z - body_x[k, 2] if dim == 3 else 0.0
             if ex * ex + ey * ey + ez * ez >= radius[k] * radius[k]:
                 continue
-            _body_frame(angle, k, rot)
-            d, nx, ny, nz = _local_distance(x, y, z, k, body_x, rot, kind, params, first, last,
+            body_frame(angle, k, rot)
+            d, nx, ny, nz = local_distance(x, y, z, k, body_x, rot, kind, params, first, last,
                                             vertices)
             if d >= 0.0:
                 continue
@@ -308,13 +308,13 @@ def push_out(pos, vel, mass, n, near, dt, body_x, angle, body_v, body_w, radius,
             ox = x - dt * (vel[i, 0] - ux)
             oy = y - dt * (vel[i, 1] - uy)
             oz = z - dt * (vel[i, 2] - uz) if dim == 3 else 0.0
-            d0, mx, my, mz = _local_distance(ox, oy, oz, k, body_x, rot, kind, params, first,
+            d0, mx, my, mz = local_distance(ox, oy, oz, k, body_x, rot, kind, params, first,
                                              last, vertices)
             if d0 >= 0.0:
                 outside, inside = 0.0, 1.0
                 for _ in range(30):
                     t = 0.5 * (outside + inside)
-                    dt_, mx, my, mz = _local_distance(ox + t * (x - ox), oy + t * (y - oy),
+                    dt_, mx, my, mz = local_distance(ox + t * (x - ox), oy + t * (y - oy),
                                                       oz + t * (z - oz), k, body_x, rot, kind,
                                                       params, first, last, vertices)
                     if dt_ >= 0.0:

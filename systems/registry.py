@@ -36,6 +36,7 @@ MODULES = (
     "body_reaction",
     "rigid_body",
     "body_coupling",
+    "body_film",
     "obstacle",
     "surface_tension",
     "impulse",

@@ -113,7 +113,8 @@ def test_a_scene_without_bodies_runs_none_of_their_systems():
     assert not any(name.startswith("body") for name in sim.timings)
     sim.add_body("box", size=(0.3, 0.2), density=500.0, position=(0.8, 0.5))
     run(sim, 1)
-    assert {"body_drag", "body_forces", "body_integrate", "body_push_out"} <= set(sim.timings)
+    assert {"body_drag", "body_forces", "body_integrate", "body_push_out",
+            "body_film_drain"} <= set(sim.timings)
 
 
 # --- floating, sinking, resting -------------------------------------------------------------
@@ -139,20 +140,29 @@ def test_a_light_box_floats_upright_and_a_lighter_one_higher(solver):
     assert abs(mid.angle) < 0.05 and np.ptp(y500) < 0.2 * S
 
 
-FILM = pytest.mark.xfail(strict=True, reason="DFSPH leaves a fluid film of about one spacing "
-                         "under the box, and it bobs on it: docs/bodies.md")
-
-
-@pytest.mark.parametrize("solver", [pytest.param("dfsph", marks=FILM), "pbf"])
+@pytest.mark.parametrize("solver", ["dfsph", "pbf"])
 def test_a_dense_box_sinks_and_rests_on_the_floor_without_jitter(solver):
     sim, body, fraction, heights = settle(solver, 2000.0, frames=360)
     assert fraction > 0.97
     bottom = heights - 0.125
-    # on the floor, not through it (measured: on a last film of a third of a spacing)
-    assert np.all(bottom > -1e-6) and np.all(bottom < 0.5 * S)
-    # still settling onto it at 4 s (1.5 mm in half a second), at rest by 6 s: 0.02 spacing (PBF:
-    # 36 µm; its velocity reads 0.014 m/s, the push-out's last kick, which the contacts undo)
+    # on the floor, not through it: the film under it drains (systems/body_film.py; measured
+    # 0.003 spacing for DFSPH, 0.007 for PBF; without the drain 0.7 and 0.2, on a last layer)
+    assert np.all(bottom > -1e-6) and np.all(bottom < 0.1 * S)
+    # and still on it (measured: a ptp of 0.001 spacing for DFSPH, 0.02 for PBF)
     assert np.ptp(heights) < 0.05 * S
+
+
+def test_a_film_under_a_floating_box_does_not_drain():
+    """Only a body denser than the water squeezes its film out: a light box pushed to the
+    floor keeps water under it and comes up again."""
+    sim = pool("pbf")
+    box = sim.add_body("box", size=(0.5, 0.25), density=500.0, position=(0.8, 0.3))
+    for _ in range(30):
+        box.velocity = (0.0, -1.0)
+        sim.step(1 / 60)
+    assert box.position[1] - 0.125 < S                      # pushed down onto the floor
+    run(sim, 90)
+    assert box.position[1] - 0.125 > 5 * S                  # and floats up again (measured 11)
 
 
 def test_a_wide_heavy_box_sinks_onto_the_floor_of_a_pbf_pool_without_rebounding():

@@ -172,6 +172,18 @@ def test_a_3d_body_pushed_through_the_water_slows_down_and_keeps_the_water_out()
     assert ball.velocity[0] < 1.8
 
 
+def test_a_dense_3d_box_sinks_onto_the_floor_as_the_film_under_it_drains():
+    # systems/body_film.py; without it the cube rests on a last layer 0.45 spacing thick
+    sim = tank(depth=0.3, domain=(0.6, 0.5, 0.6))
+    box = sim.add_body("box", size=(0.25, 0.25, 0.25), density=2000.0, position=(0.3, 0.2, 0.3))
+    run(sim, 90)
+    bottoms = []
+    for _ in range(30):
+        sim.step(1 / 60)
+        bottoms.append(box.position[1] - 0.125)
+    assert -1e-6 < min(bottoms) and max(bottoms) < 0.1 * S  # measured 0.006 spacing
+
+
 def test_a_3d_snapshot_saved_to_a_file_loads_and_continues_bit_for_bit(tmp_path):
     sim = tank("dfsph")
     sim.add_body("box", size=(0.3, 0.2, 0.3), density=600.0, position=(0.5, 0.4, 0.5),

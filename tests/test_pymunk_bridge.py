@@ -105,6 +105,22 @@ def test_the_water_s_impulse_and_angular_impulse_reach_pymunk_exactly(y_down):
     assert np.all(rows.frame_impulse == 0.0) and np.all(rows.frame_angular_impulse == 0.0)
 
 
+def test_the_water_s_push_as_a_force_over_pymunk_s_step_gives_the_same_impulse():
+    sim = pool(depth=0.0, gravity=(0.0, 0.0))
+    space, scale = space_for(True, gravity=0.0)
+    body = box(space, scale, True, (0.4, 0.2), 500.0, (0.8, 0.5))
+    coupling = couple(sim, space, scale=scale, y_down=True)
+    rows = sim.components_of(RigidBodies)
+    rows.frame_impulse[0] = (4.0, 8.0)
+    rows.frame_angular_impulse[0] = 0.5
+    coupling.push(0.01)
+    assert np.allclose(coupling._vector(body.velocity), 0.0)      # nothing until pymunk steps
+    space.step(0.01)
+    flot = coupling.flot_bodies(body)[0]
+    assert np.allclose(coupling._vector(body.velocity), (4.0 / 40.0, 8.0 / 40.0))
+    assert -body.angular_velocity == pytest.approx(0.5 / flot.inertia)
+
+
 def settle(density, y_down=False, frames=240, measured=60, size=(0.8, 0.4)):
     """tests/test_bodies.py's Archimedes protocol, the box moved by pymunk."""
     sim = pool()
@@ -135,7 +151,10 @@ def test_a_dense_pymunk_box_sinks_and_rests_on_pymunk_s_floor():
     _, flot, fraction, heights = settle(2000.0, y_down=True, measured=30, size=(0.5, 0.25))
     assert fraction > 0.97
     bottom = heights - 0.125
-    assert np.all(bottom > -0.01) and np.all(bottom < 0.5 * S)   # pymunk's contact slop
+    # into pymunk's floor by about its contact slop (0.1 S): the water's push is a force that
+    # pymunk's contacts see (measured −0.12 S; as an impulse before its step, −0.38 S), and
+    # the film under the box drains (systems/body_film.py; without it 0.7 S above the floor)
+    assert np.all(bottom > -0.15 * S) and np.all(bottom < 0.1 * S)
     assert np.ptp(heights) < 0.05 * S and abs(flot.angle) < 0.01
 
 
