@@ -8,8 +8,8 @@ expected draught, 4 s to settle, then 1 s measured: the mean submerged fraction,
 height, in spacings), the largest tilt, the bottom's mean height above the floor (in spacings;
 for boxes that sink) and the median ms per frame.
 Three ways to move the box: Flot integrates it (``sim.add_body``); pymunk does, stepped once a
-frame with the frame's impulse (``split=1``); pymunk does, stepped with each of the water's
-substeps (the bridge's default).
+frame with the frame's push (``split=1``); pymunk does, stepped with each of the water's
+substeps (the bridge's default). WCSPH, ten times slower a frame, only the first.
 
 Then 3D (tests/test_bodies_3d.py's Archimedes case): a 1 × 1 m tank 0.4 m deep at 5 cm, a
 0.4 m cube (8 spacings) of density 500, each solver, the same 4 s and 1 s.
@@ -73,14 +73,14 @@ def settle(solver, density, way, settle_frames=240, frames=60):
                 ms=statistics.median(ms))
 
 
-def run(solvers=("pbf", "dfsph"), densities=(250.0, 500.0, 2000.0), out=print):
+def run(solvers=("pbf", "dfsph", "wcsph"), densities=(250.0, 500.0, 2000.0), out=print):
     rows = []
     out("| solver | density | moved by | submerged | bobbing (spacings) | tilt (rad) "
         "| bottom above floor (spacings) | ms/frame |")
     out("|---|---|---|---|---|---|---|---|")
     for solver in solvers:
         for density in densities:
-            for way in WAYS:
+            for way in WAYS if solver != "wcsph" else WAYS[:1]:
                 r = settle(solver, density, way)
                 rows.append(r)
                 bottom = f"{r['bottom']:.2f}" if density > 1000 else "–"

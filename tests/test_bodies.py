@@ -16,6 +16,7 @@ from systems.core.components import BoundaryParticles
 from systems.rigid_body import RigidBodies
 
 S = 0.025
+SLOW = pytest.mark.slow          # WCSPH's cases: 25–35 s each
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
@@ -140,13 +141,14 @@ def test_a_light_box_floats_upright_and_a_lighter_one_higher(solver):
     assert abs(mid.angle) < 0.05 and np.ptp(y500) < 0.2 * S
 
 
-@pytest.mark.parametrize("solver", ["dfsph", "pbf"])
+@pytest.mark.parametrize("solver", ["dfsph", "pbf", pytest.param("wcsph", marks=SLOW)])
 def test_a_dense_box_sinks_and_rests_on_the_floor_without_jitter(solver):
     sim, body, fraction, heights = settle(solver, 2000.0, frames=360)
     assert fraction > 0.97
     bottom = heights - 0.125
     # on the floor, not through it: the film under it drains (systems/body_film.py; measured
-    # 0.003 spacing for DFSPH, 0.007 for PBF; without the drain 0.7 and 0.2, on a last layer)
+    # 0.003 spacing for DFSPH, 0.007 for PBF, 0 for WCSPH; without the drain they rested
+    # 0.7, 0.2 and 0.64 above it, on a last layer)
     assert np.all(bottom > -1e-6) and np.all(bottom < 0.1 * S)
     # and still on it (measured: a ptp of 0.001 spacing for DFSPH, 0.02 for PBF)
     assert np.ptp(heights) < 0.05 * S
@@ -180,22 +182,24 @@ def test_a_wide_heavy_box_sinks_onto_the_floor_of_a_pbf_pool_without_rebounding(
 
 
 @pytest.mark.parametrize("solver, density", [("pbf", 250.0), ("pbf", 500.0), ("dfsph", 250.0),
-                                             ("dfsph", 500.0), ("wcsph", 500.0)])
+                                             ("dfsph", 500.0), ("wcsph", 500.0),
+                                             pytest.param("wcsph", 250.0, marks=SLOW)])
 def test_archimedes_a_box_floats_with_its_density_ratio_submerged(solver, density):
     # a hydrostatic pool, 4 s to settle, the mean over the next second; the box 32 × 16
     # spacings, so that even at 250 it draws 4 spacings (the 20 × 10 box of the other tests
     # draws 2.5 there and floats at 0.20: its free-surface layer is not resolved; at 1.25 cm
     # spacing it floats at 0.247). Measured: PBF 0.244 and 0.482, DFSPH 0.249 and 0.503,
-    # WCSPH 0.256 and 0.509 (only 500 here: 20 s a case).
+    # WCSPH 0.255 and 0.509 (30 s a case).
     _, _, fraction, _ = settle(solver, density, frames=240, measured=60, size=(0.8, 0.4))
     assert fraction == pytest.approx(density / 1000.0, abs=0.03)
 
 
-@pytest.mark.parametrize("solver", ["pbf", "dfsph"])
+@pytest.mark.parametrize("solver", ["pbf", "dfsph", pytest.param("wcsph", marks=SLOW)])
 def test_a_plank_put_in_on_its_end_settles_lying_flat(solver):
     sim = pool(solver)
     plank = sim.add_body("box", size=(0.8, 0.2), density=500.0, position=(0.8, 0.5), angle=1.4)
     run(sim, 240)                # measured: flat within a second, then |tilt| ≤ 0.03 rad
+    # (WCSPH 0.037)
     assert abs(math.remainder(plank.angle, math.pi)) < 0.06
     assert 0.4 < sim.submerged_fraction(plank) < 0.65
 
