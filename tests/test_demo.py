@@ -8,6 +8,7 @@ import pygame
 import pytest
 
 from demo.app import DEMO_SCENES, DemoApp, StirPath, demo_scene
+from demo.grab import ray_entry
 
 
 @pytest.mark.parametrize("index", range(len(DEMO_SCENES)))
@@ -207,6 +208,48 @@ def test_the_3d_view_draws_the_floating_bodies_where_they_are():
     assert wood.sum() > 500 and wood[int(x), int(y)]          # the ball's disc, at the ball
 
 
+def test_in_the_3d_view_a_body_held_off_its_centre_hangs_from_the_pointer():
+    from demo.grab import rotation_matrix
+    app = DemoApp(demo_scene("crates_3d"), size=(640, 360))
+    app.run(frames=60)
+    size, camera = app.screen.get_size(), app.view3d.camera
+    x, y, _ = (int(v) for v in camera.project([app.sim.bodies[0].position], size)[0])
+    pygame.event.post(mouse(pygame.MOUSEBUTTONDOWN, (x + 12, y)))
+    app.frame()
+    grab = app.grab
+    assert grab.active and np.linalg.norm(grab.local) > 0.1       # off its centre
+    gaps = []
+    for k in range(1, 121):                                      # lifted, then held for 5/3 s
+        if k <= 20:
+            pygame.event.post(mouse(pygame.MOUSEMOTION, (x + 12, y - 3 * k)))
+        app.frame()
+        body = grab.body
+        gaps.append(np.linalg.norm(body.position + rotation_matrix(body.angle) @ grab.local
+                                   - grab.target))
+    # measured: within 1.2 cm, swinging at up to 4.4 rad/s; pulled by its mass alone, as in
+    # 2D, the held box spun up to 1e19 rad/s
+    assert max(gaps[20:]) < 0.03 and np.linalg.norm(grab.body.angular_velocity) < 20.0
+
+
+def test_a_ray_enters_a_turned_box_and_a_sphere_where_their_surfaces_are():
+    from engine.bodies_3d import rotation_matrix
+    from systems.obstacle import BOX, CIRCLE
+    box = np.array([-0.2, -0.1, -0.1, 0.2, 0.1, 0.1, 0.0])
+    turn = rotation_matrix(np.array([np.cos(np.pi / 8), 0.0, np.sin(np.pi / 8), 0.0]))  # 45° about y
+    down = np.array([0.0, -1.0, 0.0])
+    # from above: the top face (y = 0.1) wherever the turned box covers the point
+    assert ray_entry(BOX, box, np.zeros(3), turn, (0.1, 1.0, -0.1), down) == pytest.approx(0.9)
+    # within the bounding sphere (0.245) but off the turned box's corner: a miss
+    assert ray_entry(BOX, box, np.zeros(3), turn, (0.2, 1.0, -0.1), down) is None
+    along = np.array([1.0, 0.0, 0.0])     # sideways through its middle: the 45° face, at 0.1 √2
+    assert ray_entry(BOX, box, np.zeros(3), turn, (-1.0, 0.0, 0.0), along) == pytest.approx(
+        1.0 - 0.1 * np.sqrt(2.0))
+    assert ray_entry(BOX, box, np.zeros(3), turn, (0.0, 0.0, 0.0), along) == 0.0    # inside
+    ball = np.array([0.0, 0.0, 0.0, 0.3, 0.0, 0.0, 0.0])
+    assert ray_entry(CIRCLE, ball, np.ones(3), np.eye(3), (1.0, 3.0, 1.0), down) == pytest.approx(1.7)
+    assert ray_entry(CIRCLE, ball, np.ones(3), np.eye(3), (1.0, 3.0, 1.0), -down) is None   # behind
+
+
 def test_in_the_3d_view_a_left_drag_on_a_body_grabs_it_and_releasing_throws_it():
     app = DemoApp(demo_scene("crates_3d"), size=(640, 360))
     app.run(frames=60)                                    # the bodies land
@@ -219,6 +262,7 @@ def test_in_the_3d_view_a_left_drag_on_a_body_grabs_it_and_releasing_throws_it()
         app.frame()
     body = app.grab.body                                  # the nearest under the pointer
     assert body is not None and app.view3d.drag == "grab"
+    assert np.linalg.norm(app.grab.local) > 0.05          # at the point pressed, not the centre
     assert app.sim.stirrer is None and camera.yaw == camera.home[2]    # held: no stir, no turn
     assert body.position[1] > before[body.id][1] + 0.1    # lifted
     pygame.event.post(mouse(pygame.MOUSEBUTTONUP, (x, y - 30)))
