@@ -301,7 +301,7 @@ def push_out(pos, vel, mass, n, near, dt, body_x, angle, body_v, body_w, radius,
                 continue
             body_frame(angle, k, rot)
             d, nx, ny, nz = local_distance(x, y, z, k, body_x, rot, kind, params, first, last,
-                                            vertices)
+                                           vertices)
             if d >= 0.0:
                 continue
             ux, uy, uz = _surface_velocity(k, body_v, body_w, ex, ey, ez)
@@ -309,14 +309,14 @@ def push_out(pos, vel, mass, n, near, dt, body_x, angle, body_v, body_w, radius,
             oy = y - dt * (vel[i, 1] - uy)
             oz = z - dt * (vel[i, 2] - uz) if dim == 3 else 0.0
             d0, mx, my, mz = local_distance(ox, oy, oz, k, body_x, rot, kind, params, first,
-                                             last, vertices)
+                                            last, vertices)
             if d0 >= 0.0:
                 outside, inside = 0.0, 1.0
                 for _ in range(30):
                     t = 0.5 * (outside + inside)
                     dt_, mx, my, mz = local_distance(ox + t * (x - ox), oy + t * (y - oy),
-                                                      oz + t * (z - oz), k, body_x, rot, kind,
-                                                      params, first, last, vertices)
+                                                     oz + t * (z - oz), k, body_x, rot, kind,
+                                                     params, first, last, vertices)
                     if dt_ >= 0.0:
                         outside = t
                     else:

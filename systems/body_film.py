@@ -86,7 +86,7 @@ def drain_films(pos, vel, n, near, lo, hi, gap, speed, body_x, angle, kind, para
             z = pos[i, 2] if dim == 3 else 0.0
             body_frame(angle, k, rot)
             d, nx, ny, nz = local_distance(x, y, z, k, body_x, rot, kind, params, first, last,
-                                            vertices)
+                                           vertices)
             if d < 0.0 or d >= gap:
                 continue
             normal = (nx, ny, nz)
