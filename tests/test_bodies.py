@@ -155,8 +155,7 @@ def test_a_dense_box_sinks_and_rests_on_the_floor_without_jitter(solver):
 
 
 def test_a_film_under_a_floating_box_does_not_drain():
-    """Only a body denser than the water squeezes its film out: a light box pushed to the
-    floor keeps water under it and comes up again."""
+    """Only a denser body squeezes its film out: a light one pushed down comes up again."""
     sim = pool("pbf")
     box = sim.add_body("box", size=(0.5, 0.25), density=500.0, position=(0.8, 0.3))
     for _ in range(30):
@@ -198,8 +197,7 @@ def test_archimedes_a_box_floats_with_its_density_ratio_submerged(solver, densit
 def test_a_plank_put_in_on_its_end_settles_lying_flat(solver):
     sim = pool(solver)
     plank = sim.add_body("box", size=(0.8, 0.2), density=500.0, position=(0.8, 0.5), angle=1.4)
-    run(sim, 240)                # measured: flat within a second, then |tilt| ≤ 0.03 rad
-    # (WCSPH 0.037)
+    run(sim, 240)                # measured: flat within a second, then |tilt| ≤ 0.03 (WCSPH 0.037)
     assert abs(math.remainder(plank.angle, math.pi)) < 0.06
     assert 0.4 < sim.submerged_fraction(plank) < 0.65
 
