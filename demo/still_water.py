@@ -3,6 +3,7 @@
     python -m demo.still_water                      # every solver, 2D, 3 s
     python -m demo.still_water --solver dfsph --profile
     python -m demo.still_water --dim 3 --seconds 3
+    python -m demo.still_water --average 0.5 --profile   # also the mean over the last 0.5 s
 
 The pool: 1 m wide, 0.5 m deep, 2 cm spacing (5 cm in 3D, 0.5 m deep along z), a plain
 ``add_block`` at rest (``--hydrostatic`` starts it hydrostatic instead), 1/60 s frames, each
@@ -12,6 +13,10 @@ spacing; the depth d is measured from there. The pool hydrostatic error is the m
 pressure ρ0 g H, once without the bottom 5 cm and once with it. The profile bins the same
 particles in bands one spacing high, from the surface down, and gives each band's mean
 pressure over ρ0 g d.
+
+``--average S`` adds the same figures averaged over the frames of the last S seconds: a pool
+that rings (WCSPH's vertical acoustic mode has a period of 4H/c, four frames here) reads at 3 s
+whatever phase it was caught in, and the mean tells that phase from a lasting error.
 """
 import argparse
 import time
@@ -64,16 +69,37 @@ def measure(sim, block_height=0.5, floor_band=0.05):
                 sunk=block_height - surface, bands=bands)
 
 
-def run(solver, dim=2, seconds=3.0, hydrostatic=False, **options):
+def average(readings):
+    """The mean of several ``measure`` readings: errors and speeds averaged, and each band's
+    ratio averaged over the readings that have that band (by its index from the surface)."""
+    keys = ("error_pct", "error_with_floor_pct", "speed_p99", "speed_max", "sunk")
+    mean = {key: float(np.mean([r[key] for r in readings])) for key in keys}
+    bands = {}
+    for r in readings:
+        for k, d, ratio in r["bands"]:
+            bands.setdefault(k, []).append((d, ratio))
+    mean["bands"] = [(k, float(np.mean([d for d, _ in v])), float(np.mean([q for _, q in v])))
+                     for k, v in sorted(bands.items())]
+    return mean
+
+
+def run(solver, dim=2, seconds=3.0, hydrostatic=False, average_seconds=0.0, **options):
+    """(sim, first frame's reading, last frame's, wall seconds, mean over the last
+    ``average_seconds`` or None)."""
     sim = pool(solver, dim, hydrostatic=hydrostatic, **options)
     first = None
+    frames = int(round(seconds / FRAME_DT))
+    averaged = frames - int(round(average_seconds / FRAME_DT))
+    readings = []
     t0 = time.perf_counter()
-    for frame in range(int(round(seconds / FRAME_DT))):
+    for frame in range(frames):
         sim.step(FRAME_DT)
         if frame == 0:
             first = measure(sim)
+        if average_seconds > 0.0 and frame >= averaged:
+            readings.append(measure(sim))
     wall = time.perf_counter() - t0
-    return sim, first, measure(sim), wall
+    return sim, first, measure(sim), wall, average(readings) if readings else None
 
 
 def main(argv=None):
@@ -84,20 +110,29 @@ def main(argv=None):
     parser.add_argument("--seconds", type=float, default=3.0)
     parser.add_argument("--hydrostatic", action="store_true", help="start hydrostatic")
     parser.add_argument("--profile", action="store_true", help="print the band profile")
+    parser.add_argument("--average", type=float, default=0.0, metavar="S",
+                        help="also print the figures averaged over the last S seconds")
     args = parser.parse_args(argv)
     print(f"still pool, {args.dim}D, {'hydrostatic start' if args.hydrostatic else 'plain block'}, "
           f"{args.seconds:g} s of 1/60 s frames; errors in % of rho0 g H (median, middle 40 %)")
     print(f"{'solver':7s} {'particles':>9s} {'error':>7s} {'+floor':>7s} {'v p99':>9s} "
           f"{'v max':>9s} {'sunk':>8s} {'f1 v max':>9s} {'wall s':>7s}")
     for solver in args.solver or SOLVERS:
-        sim, first, last, wall = run(solver, args.dim, args.seconds, args.hydrostatic)
+        sim, first, last, wall, mean = run(solver, args.dim, args.seconds, args.hydrostatic,
+                                           args.average)
         print(f"{solver:7s} {sim.count:9d} {last['error_pct']:6.2f}% {last['error_with_floor_pct']:6.2f}% "
               f"{1e3 * last['speed_p99']:6.2f}mm/s {1e3 * last['speed_max']:6.2f}mm/s "
               f"{1e3 * last['sunk']:6.2f}mm {1e3 * first['speed_max']:6.2f}mm/s {wall:7.1f}")
+        if mean is not None:
+            print(f"{'  mean':7s} {'':9s} {mean['error_pct']:6.2f}% {mean['error_with_floor_pct']:6.2f}% "
+                  f"{1e3 * mean['speed_p99']:6.2f}mm/s {1e3 * mean['speed_max']:6.2f}mm/s "
+                  f"{1e3 * mean['sunk']:6.2f}mm   (over the last {args.average:g} s)")
         if args.profile:
-            print("   band  depth (m)  p / (rho0 g d)")
+            print("   band  depth (m)  p / (rho0 g d)" + ("   mean" if mean else ""))
+            means = {k: ratio for k, _, ratio in (mean["bands"] if mean else [])}
             for k, d, ratio in last["bands"]:
-                print(f"   {k:4d}  {d:9.3f}  {ratio:8.3f}")
+                extra = f"  {means[k]:8.3f}" if k in means else ""
+                print(f"   {k:4d}  {d:9.3f}  {ratio:8.3f}{extra}")
 
 
 if __name__ == "__main__":

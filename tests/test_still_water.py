@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from demo.still_water import measure, pool
+from demo.still_water import average, measure, pool
 from systems.core.components import Pressure, Velocity
 
 
@@ -37,3 +37,19 @@ def test_a_ten_percent_overpressure_reads_ten_percent_of_depth_over_height(latti
     assert m["error_with_floor_pct"] == pytest.approx(10.0 * np.median(depth[middle]) / surface)
     assert [ratio for _, _, ratio in m["bands"]] == pytest.approx([1.1] * len(m["bands"]))
     assert m["speed_p99"] == pytest.approx(0.002) and m["speed_max"] == pytest.approx(0.002)
+
+
+def test_the_mean_of_a_ringing_pool_tells_its_phase_from_a_lasting_error(lattice_pool):
+    """Readings at 1.1 and 0.9 × ρ0 g d average to unit bands (the phase of a ring), while
+    their errors, alike in size, average to that size (a lasting error stays)."""
+    sim = lattice_pool
+    surface = sim.positions[:, 1].max() + 0.5 * sim.spacing
+    exact = sim.rest_density * 9.81 * (surface - sim.positions[:, 1])
+    readings = []
+    for factor in (1.1, 0.9):
+        sim.component(Pressure).data[:sim.count] = factor * exact
+        readings.append(measure(sim))
+    mean = average(readings)
+    assert [ratio for _, _, ratio in mean["bands"]] == pytest.approx([1.0] * len(mean["bands"]))
+    assert mean["error_pct"] == pytest.approx(readings[0]["error_pct"])   # |±10 %| alike
+    assert average(readings[:1])["bands"] == readings[0]["bands"]
