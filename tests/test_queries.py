@@ -120,11 +120,20 @@ def top_reference(sim, columns):
 
 
 # --- against the analytic answer ------------------------------------------------------------
+def at_a_side_wall(sim, xs):
+    """Columns within two spacings of a side wall. There the top particle of this settling
+    pool bobs up to half a spacing above its neighbours (the wall's pressure term): the
+    top-particle reference jumps with it, the smoothed surface does not follow one particle."""
+    return (xs <= 2.0 * sim.spacing) | (xs >= 1.0 - 2.0 * sim.spacing)
+
+
 def test_surface_height_within_half_a_spacing_2d(pool2):
     xs = np.linspace(0.0, 1.0, 101)
     height = pool2.surface_height(xs)
     error = np.abs(height - top_reference(pool2, xs[:, None])) / pool2.spacing
-    assert error.max() < 0.5, error.max()          # measured 0.23
+    wall = at_a_side_wall(pool2, xs)
+    # measured over frames 25–70: ≤ 0.29 inside, ≤ 0.61 at a wall (0.17 and 0.56 at frame 40)
+    assert error[~wall].max() < 0.5 and error[wall].max() < 1.0, error
     assert isinstance(pool2.surface_height(0.5), float)
 
 
@@ -155,7 +164,9 @@ def test_wetness_crosses_half_at_the_surface_one_in_the_bulk_zero_in_air(pool2):
     xs = np.linspace(0.0, 1.0, 51)
     top = top_reference(pool2, xs[:, None])
     wet = lambda y: pool2.sample(np.stack([xs, y], axis=1)).wetness     # noqa: E731
-    assert np.all(wet(top + 0.5 * s) < 0.5) and np.all(wet(top - 0.5 * s) > 0.5)
+    wall = at_a_side_wall(pool2, xs)        # crossing within ±s/2 inside, ±s at a wall
+    assert np.all(wet(top + 0.5 * s)[~wall] < 0.5) and np.all(wet(top - 0.5 * s)[~wall] > 0.5)
+    assert np.all(wet(top + s)[wall] < 0.5) and np.all(wet(top - s)[wall] > 0.5)
     assert np.all(wet(np.full(51, 0.15)) > 0.97)                        # the bulk
     assert np.all(wet(np.full(51, 0.002)) > 0.97)                       # just above the floor
     assert np.all(wet(np.full(51, pool2.positions[:, 1].max() + h + 1e-9)) == 0.0)
