@@ -292,15 +292,19 @@ def test_float32_and_float64_agree_in_aggregate(solver):
     for dtype in ("float32", "float64"):
         sim = dam_break(solver, 2, dtype=dtype)
         assert sim.positions.dtype == np.dtype(dtype)
-        watch(sim, 2.0)
+        watch(sim, 1.5)
+        energy = []                 # the last 0.5 s: one frame's energy is a phase of sloshing
+        for _ in range(30):
+            watch(sim, 1 / 60)
+            energy.append(measures.kinetic_energy(sim) / sim.count)
         runs[dtype] = (float(np.mean(measures.densities_now(sim))),
-                       measures.kinetic_energy(sim) / sim.count,
+                       float(np.mean(energy)),
                        float(np.percentile(sim.positions[:, 0], 95)),
                        float(sim.positions[:, 1].mean()))
     single, double = runs["float32"], runs["float64"]
     # SPH is chaotic: the particles differ, these aggregates must not (stated in the README)
     print(dict(float32=single, float64=double))
     assert single[0] == pytest.approx(double[0], rel=0.03)           # mean density within 3 %
-    assert single[1] == pytest.approx(double[1], rel=0.35, abs=0.02)  # energy per particle
+    assert single[1] == pytest.approx(double[1], rel=0.1)   # energy per particle: 1–3 %
     assert single[2] == pytest.approx(double[2], abs=2 * SPACING)    # front
     assert single[3] == pytest.approx(double[3], abs=SPACING)        # centre of mass height
