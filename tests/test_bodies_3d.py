@@ -173,10 +173,12 @@ def test_a_3d_body_pushed_through_the_water_slows_down_and_keeps_the_water_out()
 
 
 def test_a_dense_3d_box_sinks_onto_the_floor_as_the_film_under_it_drains():
-    # systems/body_film.py; without it the cube rests on a last layer 0.45 spacing thick
+    # systems/body_film.py; without it the cube rests on a last layer 0.45 spacing thick.
+    # It rocks as it lands: a corner that pinches the film can kick it up once (a 7 cm rebound
+    # at frame 21, down again by frame 107; docs/bodies.md), so the window starts at 2 s
     sim = tank(depth=0.3, domain=(0.6, 0.5, 0.6))
     box = sim.add_body("box", size=(0.25, 0.25, 0.25), density=2000.0, position=(0.3, 0.2, 0.3))
-    run(sim, 90)
+    run(sim, 120)
     bottoms = []
     for _ in range(30):
         sim.step(1 / 60)
