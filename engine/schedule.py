@@ -19,8 +19,10 @@ without triggers or splashes no FRAME system runs and no Outbox exists, so none 
 Frame → substeps. Each substep's dt is ``λ h / (c + |v|max)`` (λ = ``StepControl.cfl``, h the
 kernel support, c the WCSPH sound speed — for incompressible solvers √(2 g H), the speed a fall
 from the fluid's height H reaches, so water at rest does not take steps it cannot survive when
-it starts to move — and |v|max the largest speed after the previous substep), shortened so that
-the frame ends exactly on time.
+it starts to move — and |v|max the largest speed after the previous substep). What is left of
+the frame is cut into equal substeps, as few as that limit allows (recomputed each substep), so
+the frame ends exactly on time: no short last step, whose DFSPH solve stops with less pressure
+than a full one's (docs/stability.md).
 At most ``StepControl.max_substeps`` substeps run per frame: a frame that would need more is
 simulated in slow motion — its last substeps are not run, ``time`` advances only by what was
 integrated, and ``last_step.slow_motion`` says so. A hitch never means a bigger dt, and costs
@@ -204,12 +206,11 @@ class FluidProcessor(esper.Processor):
         try:
             while remaining > 0.0 and substeps < cap:
                 dt_max = substep_limit(bodies)
-                if remaining <= dt_max:
-                    dt = remaining
-                elif remaining <= 2.0 * dt_max:
-                    dt = 0.5 * remaining      # two equal steps rather than one full and one sliver
+                needed = substeps_for(remaining, dt_max)
+                if needed > cap - substeps:
+                    dt = dt_max               # slow motion: the frame will not end, full steps
                 else:
-                    dt = dt_max
+                    dt = remaining / needed   # equal steps: a short one solves less (DFSPH)
                 for system in active:
                     t0 = time.perf_counter()
                     system.process(dt)
@@ -281,9 +282,10 @@ def rigid_limit(rigid, kernel, ent) -> float:
 
 
 def substeps_for(time_left: float, dt_max: float) -> int:
-    """Substeps a frame of ``time_left`` s takes at substeps of at most ``dt_max``."""
+    """Substeps a frame of ``time_left`` s takes at substeps of at most ``dt_max`` (a
+    rounding's worth over a whole number of them is not one more)."""
     ratio = time_left / dt_max
-    return max(1, math.ceil(ratio)) if math.isfinite(ratio) else 1
+    return max(1, math.ceil(ratio * (1.0 - 1e-12))) if math.isfinite(ratio) else 1
 
 
 def substep_limit(bodies) -> float:

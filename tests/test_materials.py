@@ -242,11 +242,15 @@ def digest(sim):
 # "reassoc") on the machine named below. With those two flags the float64 WCSPH and DFSPH
 # kernels rounded differently when numba had just compiled them and when it loaded them from
 # its cache, and each case had two digests; now a cold and a warm cache give the same one.
-RECORDED_ON = ("znver4", "0.68.1", "2.4.6")       # llvm host CPU, numba, numpy
+# The six digests of then came out the same on znver3 too. wcsph and fountain32 were
+# re-recorded there when each frame's substeps were made equal (engine/schedule.py): theirs
+# were not equal before, the other four's were and those states are unchanged.
+RECORDED_ON = {("znver4", "0.68.1", "2.4.6"),      # llvm host CPU, numba, numpy
+               ("znver3", "0.68.1", "2.4.6")}
 BEFORE = {
     # lists rebuilt every substep, as then (lasting lists keep rows in another order)
     "wcsph": (lambda: scenes.dam_break(spacing=0.1, solver="wcsph", list_skin=0.0),
-              {"f1c3071be8cf4ad1"}),
+              {"c1be14a2f385135e"}),
     "dfsph": (lambda: scenes.dam_break(spacing=0.1, solver="dfsph"), {"e2830f12485a084f"}),
     "pbf": (lambda: scenes.dam_break(spacing=0.1, solver="pbf"), {"cc1c1b9cbb456563"}),
     # float32 pair data rounds each ∇W once (systems/dfsph_kernels.py): these two compute
@@ -257,7 +261,7 @@ BEFORE = {
     "honey": (lambda: scenes.build("honey", spacing=0.06), {"b5b0f5b2649e8d7e"}),
     "fountain32": (lambda: scenes.build("fountain", spacing=0.08, dtype="float32",
                                         solver_options=dict(pair_data=False)),
-                   {"673d98da7ee63b28"}),
+                   {"0384bfdc641334f6"}),
 }
 
 
@@ -266,7 +270,7 @@ def test_single_material_state_is_bit_identical_to_before_materials(case):
     import llvmlite.binding
     import numba
     host = (llvmlite.binding.get_host_cpu_name(), numba.__version__, np.__version__)
-    if host != RECORDED_ON:
+    if host not in RECORDED_ON:
         pytest.skip(f"digests were recorded on {RECORDED_ON}, this is {host}")
     make, expected = BEFORE[case]
     sim = make()

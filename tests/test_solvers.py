@@ -192,13 +192,11 @@ def test_density_error_measure_matches_a_direct_recomputation(solver):
 def test_each_preset_keeps_its_substeps_within_its_max_dt(preset, max_dt):
     """engine/presets.py's "substeps ≤ 1/120 s" (fast, balanced) and "≤ 1/240 s" (accurate):
     a shallow still pool, whose CFL step is longer than either, takes 1/60 s ÷ max_dt
-    substeps a frame, or one more: for accurate 5, not 4, because 1/60 − 2/240 rounds to just
-    over 2/240 and the schedule cuts the last 1/240 s into two halves (engine.schedule)."""
+    substeps a frame, exactly: 2 and 4 (1/60 ÷ 1/240 rounds to just over 4, not a fifth)."""
     sim = scenes.pool_at_rest(width=0.5, depth=0.2, spacing=0.05, preset=preset)
-    fewest = round(1 / 60 / max_dt)
     for _ in range(5):
         info = sim.step(1 / 60)
-        assert fewest <= info.substeps <= fewest + 1 and not info.slow_motion
+        assert info.substeps == round(1 / 60 / max_dt) and not info.slow_motion
         assert info.simulated == pytest.approx(1 / 60, rel=1e-12)
 
 

@@ -147,11 +147,27 @@ def test_a_stirrer_limits_the_step_to_half_over_its_strength():
     assert_limited_by("stirrer", log, sim, stirrer=200.0)
 
 
-def test_a_frame_ends_on_time_in_two_equal_last_substeps():
-    """max_dt 2 ms, a 1/60 s frame: seven steps of 2 ms, then the 2.67 ms left in two equal
-    halves (not 2 ms and a 0.67 ms sliver); the frame ends on time, no slow motion."""
+def test_a_frame_ends_on_time_in_equal_substeps():
+    """max_dt 2 ms, a 1/60 s frame: nine equal substeps of 1.85 ms (⌈8.33⌉ = 9), not eight of
+    2 ms and a short last one, whose DFSPH solve stops with less pressure; the frame ends on
+    time, no slow motion."""
     sim = block("pbf", max_dt=2e-3, max_substeps=20)
     steps = [dt for dt, _, _ in run_frame(sim, 1 / 60, capped=False)]
-    assert steps[:7] == [2e-3] * 7 and len(steps) == 9
-    assert steps[7] == steps[8] == pytest.approx(0.5 * (1 / 60 - 7 * 2e-3), rel=1e-9)
+    assert steps == pytest.approx([1 / 60 / 9] * 9, rel=1e-12)
     assert not sim.last_step.slow_motion and sim.time == pytest.approx(1 / 60, rel=1e-12)
+
+
+def test_a_whole_number_of_limits_is_that_many_substeps():
+    """A 1/60 s frame at max_dt 1/240 s (the accurate preset's): four substeps of 1/240 s;
+    what is left after two rounds to just over two limits, and that does not make a fifth."""
+    sim = block("pbf", max_dt=1 / 240, max_substeps=20)
+    steps = [dt for dt, _, _ in run_frame(sim, 1 / 60, capped=False)]
+    assert steps == pytest.approx([1 / 240] * 4, rel=1e-12)
+
+
+def test_a_frame_that_cannot_end_takes_full_substeps():
+    """A 1/60 s frame at max_dt 2 ms capped at five substeps (nine needed): five full 2 ms
+    substeps in slow motion, none shortened towards an end the frame never reaches."""
+    sim = block("pbf", max_dt=2e-3, max_substeps=5)
+    steps = [dt for dt, _, _ in run_frame(sim, 1 / 60)]
+    assert steps == [2e-3] * 5
