@@ -122,9 +122,10 @@ def top_reference(sim, columns):
 # --- against the analytic answer ------------------------------------------------------------
 def at_a_side_wall(sim, xs):
     """Columns within two spacings of a side wall. There the top particle of this settling
-    pool bobs up to half a spacing above its neighbours (the wall's pressure term): the
-    top-particle reference jumps with it, the smoothed surface does not follow one particle."""
-    return (xs <= 2.0 * sim.spacing) | (xs >= 1.0 - 2.0 * sim.spacing)
+    pool bobs up to half a spacing above its neighbours: the top-particle reference jumps
+    with it, the smoothed surface does not follow one particle."""
+    lo, hi = sim.domain
+    return (xs - lo[0] <= 2.0 * sim.spacing) | (hi[0] - xs <= 2.0 * sim.spacing)
 
 
 def test_surface_height_within_half_a_spacing_2d(pool2):
