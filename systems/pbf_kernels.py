@@ -14,8 +14,8 @@ import math
 
 import numba
 
-from systems.core.kernels import (FASTMATH, add_weighted, density_w_between, spiky_gradient,
-                                  squared_norm)
+from systems.core.kernels import (FASTMATH, add_weighted, density_w_and_gradient,
+                                  spiky_gradient, squared_norm)
 from systems.core.pairs import keep, kept
 
 
@@ -34,8 +34,8 @@ def add_wall_terms(x, i, walls, h, h2, code, c_grad, gx, gy, gz, stored, b_pairs
     wall = 0.0
     for k in range(b_count[i]):
         b = b_index[i, k]
-        wall += b_volume[b] * density_w_between(x, i, b_pos, b, code, h, h2)
-        ux, uy, uz = spiky_gradient(x, i, b_pos, b, h, c_grad)
+        w, ux, uy, uz = density_w_and_gradient(x, i, b_pos, b, code, h, h2, c_grad)
+        wall += b_volume[b] * w
         if stored:
             keep(b_pairs[1], b_pairs[0][i] + k, x.shape[1], ux, uy, uz)
         gx, gy, gz = add_weighted(b_volume[b], ux, uy, uz, gx, gy, gz)
@@ -66,8 +66,7 @@ def store_lambda(i, c, grad2, eps, lam, lam_sum, first):
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
 def pair_terms(x, i, j, slot, code, h, h2, c_grad, w_dq, tensile_k, stored, pairs):
     """W, ∇Wᵢⱼ and s_corr of a pair in the λ pass, kept in ``pairs`` when ``stored``."""
-    w = density_w_between(x, i, x, j, code, h, h2)
-    ux, uy, uz = spiky_gradient(x, i, x, j, h, c_grad)
+    w, ux, uy, uz = density_w_and_gradient(x, i, x, j, code, h, h2, c_grad)
     if stored:
         dim = x.shape[1]
         keep(pairs[1], slot, dim, ux, uy, uz)
@@ -81,9 +80,8 @@ def pair_again(x, i, j, slot, code, h, h2, c_grad, w_dq, tensile_k, stored, pair
     if stored:
         ux, uy, uz = kept(pairs[1], slot, x.shape[1])
         return 1.0 * pairs[1][slot, x.shape[1]], ux, uy, uz
-    s_corr = tensile_of(density_w_between(x, i, x, j, code, h, h2), w_dq, tensile_k)
-    ux, uy, uz = spiky_gradient(x, i, x, j, h, c_grad)
-    return s_corr, ux, uy, uz
+    w, ux, uy, uz = density_w_and_gradient(x, i, x, j, code, h, h2, c_grad)
+    return tensile_of(w, w_dq, tensile_k), ux, uy, uz
 
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)

@@ -1,11 +1,13 @@
 """Kernels: normalisation (∫W dV = 1), gradients and Laplacians against central differences."""
 import math
 
+import numba
 import numpy as np
 import pytest
 
-from systems.core.kernels import (constants, density_w, spiky_grad_factor, spiky_w, viscosity_laplacian,
-                            viscosity_w_2d, viscosity_w_3d, poly6_w)
+from systems.core.kernels import (FASTMATH, constants, density_w, density_w_and_gradient,
+                                  density_w_between, poly6_w, spiky_grad_factor, spiky_gradient,
+                                  spiky_w, viscosity_laplacian, viscosity_w_2d, viscosity_w_3d)
 from systems.core.lattice import lattice_kernel_sum, spiky_gradient_normalisation
 
 H = 0.1
@@ -121,3 +123,32 @@ def test_normalised_spiky_gradient_is_exact_for_linear_fields_on_the_lattice(dim
     grad = (c_grad * (H - r) ** 2 / r)[:, None] * x          # ∇ᵢWᵢⱼ for x = xⱼ − xᵢ
     M = volume * np.einsum("ka,kb->ab", x, grad)
     np.testing.assert_allclose(M, np.eye(dim), atol=1e-12)
+
+
+@numba.njit(fastmath=FASTMATH)      # as the systems' kernels compile the inlined helpers
+def _both_ways(pos, other, code, h, c_grad, out):
+    """Per pair (i, j): density_w_and_gradient, then density_w_between and spiky_gradient."""
+    for i in range(pos.shape[0]):
+        for j in range(other.shape[0]):
+            w, gx, gy, gz = density_w_and_gradient(pos, i, other, j, code, h, h * h, c_grad)
+            w2 = density_w_between(pos, i, other, j, code, h, h * h)
+            ux, uy, uz = spiky_gradient(pos, i, other, j, h, c_grad)
+            out[i, j, 0], out[i, j, 1], out[i, j, 2], out[i, j, 3] = w, gx, gy, gz
+            out[i, j, 4], out[i, j, 5], out[i, j, 6], out[i, j, 7] = w2, ux, uy, uz
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+@pytest.mark.parametrize("code", [0, 1])
+def test_the_fused_density_and_gradient_give_the_bits_of_the_two_calls(dim, dtype, code):
+    """PBF's passes take W and ∇W from one separation and one root; they must be the very
+    values of the two separate calls, or the states would change. Pairs inside and outside h,
+    coincident ones and a particle with itself."""
+    rng = np.random.default_rng(dim * 10 + code)
+    h = 0.1
+    pos = rng.uniform(0.0, 0.15, (40, dim)).astype(dtype)
+    pos[5] = pos[6]                        # a coincident pair
+    out = np.zeros((40, 40, 8))
+    _both_ways(pos, pos, code, h, 30.0 / (math.pi * h ** 5), out)
+    assert np.count_nonzero(out[..., 0]) > 100          # many pairs within h
+    assert np.array_equal(out[..., :4], out[..., 4:])
