@@ -57,8 +57,7 @@ from systems.core.kernels import FASTMATH, density_w, fixed_order_mean
 from systems.core.lattice import lattice_sites, lattice_kernel_sum
 from systems.core.pairs import PairData
 from systems.core.runtime import record_pass
-from systems.pbf_kernels import (apply_corrections, apply_corrections_phases, constraint_lambdas,
-                                 constraint_lambdas_phases)
+from systems.pbf_kernels import PAIR_PASSES
 
 
 CORRECTION_CAP = 0.1     # largest Δx per iteration, in kernel radii
@@ -242,11 +241,12 @@ class PBFConstraints(esper.Processor):
             args = (masses, n, nbrs.index, nbrs.count, walls, h, kernel.density_code,
                     kernel.density_constant, kernel.spiky_grad, material.rest_density)
             tables = None
-            lambdas, corrections = constraint_lambdas, apply_corrections
+            passes = PAIR_PASSES[pos.data.shape[1]]
+            lambdas, corrections = passes.lambdas, passes.corrections
             if phase is not None:
                 args = args + (phases, phase.rest_density)
                 tables = (phases, phase.rest_density)
-                lambdas, corrections = constraint_lambdas_phases, apply_corrections_phases
+                lambdas, corrections = passes.lambdas_phases, passes.corrections_phases
             args = args + (w_dq, s.tensile_k / s.stiffness_scale, stored,
                            (pairs.start, pairs.values), (wall_pairs.start, wall_pairs.values))
             t1 = time.perf_counter()

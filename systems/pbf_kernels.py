@@ -11,11 +11,12 @@ The one- and several-material kernels share their loops' pieces (inline, so each
 the operations written out, in the same order).
 """
 import math
+from typing import NamedTuple
 
 import numba
 
 from systems.core.kernels import (FASTMATH, add_weighted, density_w_and_gradient,
-                                  spiky_gradient, squared_norm)
+                                  spiky_gradient_in, squared_norm)
 from systems.core.pairs import keep, kept
 
 
@@ -27,31 +28,31 @@ def tensile_of(w, w_dq, tensile_k):
 
 
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
-def add_wall_terms(x, i, walls, h, h2, code, c_grad, gx, gy, gz, stored, b_pairs):
+def add_wall_terms(x, i, walls, h, h2, code, c_grad, gx, gy, gz, stored, b_pairs, dim):
     """The walls' Σ_b V_b W (un-normalised) and (gx, gy, gz) + Σ_b V_b ∇Wᵢ_b; keeps each
     ∇Wᵢ_b in ``b_pairs`` when ``stored``."""
     b_pos, b_volume, b_index, b_count = walls
     wall = 0.0
     for k in range(b_count[i]):
         b = b_index[i, k]
-        w, ux, uy, uz = density_w_and_gradient(x, i, b_pos, b, code, h, h2, c_grad)
+        w, ux, uy, uz = density_w_and_gradient(x, i, b_pos, b, code, h, h2, c_grad, dim)
         wall += b_volume[b] * w
         if stored:
-            keep(b_pairs[1], b_pairs[0][i] + k, x.shape[1], ux, uy, uz)
+            keep(b_pairs[1], b_pairs[0][i] + k, dim, ux, uy, uz)
         gx, gy, gz = add_weighted(b_volume[b], ux, uy, uz, gx, gy, gz)
     return wall, gx, gy, gz
 
 
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
-def add_wall_corrections(x, i, walls, h, c_grad, lam_i, ax, ay, az, stored, b_pairs):
+def add_wall_corrections(x, i, walls, h, c_grad, lam_i, ax, ay, az, stored, b_pairs, dim):
     """(ax, ay, az) + Σ_b V_b λᵢ ∇Wᵢ_b."""
     b_pos, b_volume, b_index, b_count = walls
     for k in range(b_count[i]):
         b = b_index[i, k]
         if stored:
-            ux, uy, uz = kept(b_pairs[1], b_pairs[0][i] + k, x.shape[1])
+            ux, uy, uz = kept(b_pairs[1], b_pairs[0][i] + k, dim)
         else:
-            ux, uy, uz = spiky_gradient(x, i, b_pos, b, h, c_grad)
+            ux, uy, uz = spiky_gradient_in(x, i, b_pos, b, h, c_grad, dim)
         ax, ay, az = add_weighted(b_volume[b] * lam_i, ux, uy, uz, ax, ay, az)
     return ax, ay, az
 
@@ -64,93 +65,34 @@ def store_lambda(i, c, grad2, eps, lam, lam_sum, first):
 
 
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
-def pair_terms(x, i, j, slot, code, h, h2, c_grad, w_dq, tensile_k, stored, pairs):
+def pair_terms(x, i, j, slot, code, h, h2, c_grad, w_dq, tensile_k, stored, pairs, dim):
     """W, ∇Wᵢⱼ and s_corr of a pair in the λ pass, kept in ``pairs`` when ``stored``."""
-    w, ux, uy, uz = density_w_and_gradient(x, i, x, j, code, h, h2, c_grad)
+    w, ux, uy, uz = density_w_and_gradient(x, i, x, j, code, h, h2, c_grad, dim)
     if stored:
-        dim = x.shape[1]
         keep(pairs[1], slot, dim, ux, uy, uz)
         pairs[1][slot, dim] = tensile_of(w, w_dq, tensile_k)
     return w, ux, uy, uz
 
 
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
-def pair_again(x, i, j, slot, code, h, h2, c_grad, w_dq, tensile_k, stored, pairs):
+def pair_again(x, i, j, slot, code, h, h2, c_grad, w_dq, tensile_k, stored, pairs, dim):
     """s_corr and ∇Wᵢⱼ of a pair in the correction pass: read back, or computed again."""
     if stored:
-        ux, uy, uz = kept(pairs[1], slot, x.shape[1])
-        return 1.0 * pairs[1][slot, x.shape[1]], ux, uy, uz
-    w, ux, uy, uz = density_w_and_gradient(x, i, x, j, code, h, h2, c_grad)
+        ux, uy, uz = kept(pairs[1], slot, dim)
+        return 1.0 * pairs[1][slot, dim], ux, uy, uz
+    w, ux, uy, uz = density_w_and_gradient(x, i, x, j, code, h, h2, c_grad, dim)
     return tensile_of(w, w_dq, tensile_k), ux, uy, uz
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
-def constraint_lambdas(x, mass, n, index, count, walls, h, code, c_density, c_grad, rest_density,
-                       w_dq, tensile_k, stored, pairs, b_pairs, eps, lam, lam_sum, rho_star,
-                       first):
-    h2 = h * h
-    dim = x.shape[1]
-    inv_rho0 = 1.0 / rest_density
-    for i in numba.prange(n):
-        # density and constraint gradients in one pass over the lists: using the Density
-        # system's summation as a separate pass was measured 10–15 % slower per substep
-        rho = 0.0
-        gx = 0.0
-        gy = 0.0
-        gz = 0.0
-        squares = 0.0
-        base = pairs[0][i] if stored else 0
-        for k in range(count[i]):
-            j = index[i, k]
-            w_ij, ux, uy, uz = pair_terms(x, i, j, base + k, code, h, h2, c_grad,
-                                          w_dq, tensile_k, stored, pairs)
-            rho += mass[j] * w_ij
-            w = mass[j] * inv_rho0
-            gx += w * ux
-            gy += w * uy
-            gz += w * uz
-            squares += w * w * (ux * ux + uy * uy + uz * uz)
-        wall, gx, gy, gz = add_wall_terms(x, i, walls, h, h2, code, c_grad, gx, gy, gz, stored,
-                                          b_pairs)
-        rho = c_density * (rho + rest_density * wall)
-        rho_star[i] = rho
-        c = max(rho * inv_rho0 - 1.0, 0.0)
-        store_lambda(i, c, squared_norm(gx, gy, gz, dim) + squares, eps, lam, lam_sum, first)
-
-
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
-def apply_corrections(x, mass, n, index, count, walls, h, code, c_density, c_grad, rest_density,
-                      w_dq, tensile_k, stored, pairs, b_pairs, lam, lo, hi, cap, omega, out):
-    """outᵢ = x*ᵢ + Δxᵢ. Jacobi: every Δx from the same x*, so the moved rows go to another
-    array (``out``), one loop, nothing allocated."""
-    h2 = h * h
-    inv_rho0 = 1.0 / rest_density
-    limit2 = cap * cap
-    for i in numba.prange(n):
-        ax = 0.0
-        ay = 0.0
-        az = 0.0
-        base = pairs[0][i] if stored else 0
-        for k in range(count[i]):
-            j = index[i, k]
-            s_corr, ux, uy, uz = pair_again(x, i, j, base + k, code, h, h2, c_grad,
-                                            w_dq, tensile_k, stored, pairs)
-            w = mass[j] * inv_rho0 * (lam[i] + lam[j] + s_corr)
-            ax, ay, az = add_weighted(w, ux, uy, uz, ax, ay, az)
-        ax, ay, az = add_wall_corrections(x, i, walls, h, c_grad, lam[i], ax, ay, az, stored,
-                                          b_pairs)
-        move(x, i, ax, ay, az, limit2, lo, hi, out, omega)
-
-
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
-def move(x, i, ax, ay, az, limit2, lo, hi, out, omega):
+def move(x, i, ax, ay, az, limit2, lo, hi, out, omega, dim):
     """outᵢ = xᵢ + Δx, Δx = (ax, ay, az) capped at length √limit2, clamped into [lo, hi]; with
     omega ≠ 1 (Chebyshev, systems/pbf.py) outᵢ + ω (that − outᵢ), outᵢ the previous iterate."""
     d2 = ax * ax + ay * ay
-    if x.shape[1] == 3:
+    if dim == 3:
         d2 += az * az
     scale = math.sqrt(limit2 / d2) if d2 > limit2 else 1.0
-    for d in range(x.shape[1]):
+    for d in range(dim):
         a = ax if d == 0 else (ay if d == 1 else az)
         t = x[i, d] + scale * a
         if omega != 1.0:
@@ -158,67 +100,146 @@ def move(x, i, ax, ay, az, limit2, lo, hi, out, omega):
         out[i, d] = min(max(t, lo[d]), hi[d])
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
-def constraint_lambdas_phases(x, mass, n, index, count, walls, h, code, c_density, c_grad,
-                              rest_body, phase, rest_density, w_dq, tensile_k, stored, pairs,
-                              b_pairs, eps, lam, lam_sum, rho_star, first):
-    """λᵢ of a body of several materials (systems/pbf.py's docstring); ``rest_body`` is ρ0 of
-    the body's own material, ``phase`` the sorted rows' materials."""
-    h2 = h * h
-    dim = x.shape[1]
-    for i in numba.prange(n):
-        r0 = rest_density[phase[i]]
-        volume = mass[i] / r0
-        number = 0.0
-        gx = 0.0
-        gy = 0.0
-        gz = 0.0
-        squares = 0.0
-        base = pairs[0][i] if stored else 0
-        for k in range(count[i]):
-            j = index[i, k]
-            w_ij, ux, uy, uz = pair_terms(x, i, j, base + k, code, h, h2, c_grad,
-                                          w_dq, tensile_k, stored, pairs)
-            number += w_ij
-            gx += ux
-            gy += uy
-            gz += uz
-            squares += rest_body / rest_density[phase[j]] * (ux * ux + uy * uy + uz * uz)
-        wall, bx, by, bz = add_wall_terms(x, i, walls, h, h2, code, c_grad, 0.0, 0.0, 0.0,
-                                          stored, b_pairs)
-        rho = c_density * (mass[i] * number + r0 * wall)
-        rho_star[i] = rho
-        c = max(rho / r0 - 1.0, 0.0)
-        gx = volume * gx + bx
-        gy = volume * gy + by
-        gz = volume * gz + bz
-        grad2 = rest_body / r0 * squared_norm(gx, gy, gz, dim) + volume * volume * squares
-        store_lambda(i, c, grad2, eps, lam, lam_sum, first)
+class PairPasses(NamedTuple):
+    """PBF's pair passes compiled for one dimension."""
+    lambdas: object
+    corrections: object
+    lambdas_phases: object
+    corrections_phases: object
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
-def apply_corrections_phases(x, mass, n, index, count, walls, h, code, c_density, c_grad,
-                             rest_body, phase, rest_density, w_dq, tensile_k, stored, pairs,
-                             b_pairs, lam, lo, hi, cap, omega, out):
-    """outᵢ = x*ᵢ + Δxᵢ of a body of several materials (systems/pbf.py's docstring); Jacobi, as
-    ``apply_corrections``."""
-    h2 = h * h
-    limit2 = cap * cap
-    for i in numba.prange(n):
-        r0 = rest_density[phase[i]]
-        v_i = mass[i] / r0
-        ax = 0.0
-        ay = 0.0
-        az = 0.0
-        base = pairs[0][i] if stored else 0
-        for k in range(count[i]):
-            j = index[i, k]
-            s_corr, ux, uy, uz = pair_again(x, i, j, base + k, code, h, h2, c_grad,
-                                            w_dq, tensile_k, stored, pairs)
-            v_j = mass[j] / rest_density[phase[j]]
-            w = lam[i] * v_i + lam[j] * v_j + s_corr * 0.5 * (v_i + v_j)
-            ax, ay, az = add_weighted(w, ux, uy, uz, ax, ay, az)
-        ax, ay, az = add_wall_corrections(x, i, walls, h, c_grad, lam[i], ax, ay, az, stored,
-                                          b_pairs)
-        weight = rest_body / r0
-        move(x, i, weight * ax, weight * ay, weight * az, limit2, lo, hi, out, omega)
+def _pair_passes(DIM):
+    """The pair passes with the dimension a compile-time constant (``DIM``, frozen into each
+    kernel; numba's cache keys on it): 2D compiles no z term and no 3D branch. With the
+    dimension read from the arrays' shape, the λ pass read 91 ns a particle, with it constant
+    82 (stirred 20k pool, float32, same bits)."""
+    @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+    def constraint_lambdas(x, mass, n, index, count, walls, h, code, c_density, c_grad, rest_density,
+                           w_dq, tensile_k, stored, pairs, b_pairs, eps, lam, lam_sum, rho_star,
+                           first):
+        h2 = h * h
+        dim = DIM
+        inv_rho0 = 1.0 / rest_density
+        for i in numba.prange(n):
+            # density and constraint gradients in one pass over the lists: using the Density
+            # system's summation as a separate pass was measured 10–15 % slower per substep
+            rho = 0.0
+            gx = 0.0
+            gy = 0.0
+            gz = 0.0
+            squares = 0.0
+            base = pairs[0][i] if stored else 0
+            for k in range(count[i]):
+                j = index[i, k]
+                w_ij, ux, uy, uz = pair_terms(x, i, j, base + k, code, h, h2, c_grad,
+                                              w_dq, tensile_k, stored, pairs, dim)
+                rho += mass[j] * w_ij
+                w = mass[j] * inv_rho0
+                gx += w * ux
+                gy += w * uy
+                gz += w * uz
+                squares += w * w * (ux * ux + uy * uy + uz * uz)
+            wall, gx, gy, gz = add_wall_terms(x, i, walls, h, h2, code, c_grad, gx, gy, gz, stored,
+                                              b_pairs, dim)
+            rho = c_density * (rho + rest_density * wall)
+            rho_star[i] = rho
+            c = max(rho * inv_rho0 - 1.0, 0.0)
+            store_lambda(i, c, squared_norm(gx, gy, gz, dim) + squares, eps, lam, lam_sum, first)
+
+
+    @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+    def apply_corrections(x, mass, n, index, count, walls, h, code, c_density, c_grad, rest_density,
+                          w_dq, tensile_k, stored, pairs, b_pairs, lam, lo, hi, cap, omega, out):
+        """outᵢ = x*ᵢ + Δxᵢ. Jacobi: every Δx from the same x*, so the moved rows go to another
+        array (``out``), one loop, nothing allocated."""
+        h2 = h * h
+        dim = DIM
+        inv_rho0 = 1.0 / rest_density
+        limit2 = cap * cap
+        for i in numba.prange(n):
+            ax = 0.0
+            ay = 0.0
+            az = 0.0
+            base = pairs[0][i] if stored else 0
+            for k in range(count[i]):
+                j = index[i, k]
+                s_corr, ux, uy, uz = pair_again(x, i, j, base + k, code, h, h2, c_grad,
+                                                w_dq, tensile_k, stored, pairs, dim)
+                w = mass[j] * inv_rho0 * (lam[i] + lam[j] + s_corr)
+                ax, ay, az = add_weighted(w, ux, uy, uz, ax, ay, az)
+            ax, ay, az = add_wall_corrections(x, i, walls, h, c_grad, lam[i], ax, ay, az, stored,
+                                              b_pairs, dim)
+            move(x, i, ax, ay, az, limit2, lo, hi, out, omega, dim)
+
+
+    @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+    def constraint_lambdas_phases(x, mass, n, index, count, walls, h, code, c_density, c_grad,
+                                  rest_body, phase, rest_density, w_dq, tensile_k, stored, pairs,
+                                  b_pairs, eps, lam, lam_sum, rho_star, first):
+        """λᵢ of a body of several materials (systems/pbf.py's docstring); ``rest_body`` is ρ0 of
+        the body's own material, ``phase`` the sorted rows' materials."""
+        h2 = h * h
+        dim = DIM
+        for i in numba.prange(n):
+            r0 = rest_density[phase[i]]
+            volume = mass[i] / r0
+            number = 0.0
+            gx = 0.0
+            gy = 0.0
+            gz = 0.0
+            squares = 0.0
+            base = pairs[0][i] if stored else 0
+            for k in range(count[i]):
+                j = index[i, k]
+                w_ij, ux, uy, uz = pair_terms(x, i, j, base + k, code, h, h2, c_grad,
+                                              w_dq, tensile_k, stored, pairs, dim)
+                number += w_ij
+                gx += ux
+                gy += uy
+                gz += uz
+                squares += rest_body / rest_density[phase[j]] * (ux * ux + uy * uy + uz * uz)
+            wall, bx, by, bz = add_wall_terms(x, i, walls, h, h2, code, c_grad, 0.0, 0.0, 0.0,
+                                              stored, b_pairs, dim)
+            rho = c_density * (mass[i] * number + r0 * wall)
+            rho_star[i] = rho
+            c = max(rho / r0 - 1.0, 0.0)
+            gx = volume * gx + bx
+            gy = volume * gy + by
+            gz = volume * gz + bz
+            grad2 = rest_body / r0 * squared_norm(gx, gy, gz, dim) + volume * volume * squares
+            store_lambda(i, c, grad2, eps, lam, lam_sum, first)
+
+
+    @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+    def apply_corrections_phases(x, mass, n, index, count, walls, h, code, c_density, c_grad,
+                                 rest_body, phase, rest_density, w_dq, tensile_k, stored, pairs,
+                                 b_pairs, lam, lo, hi, cap, omega, out):
+        """outᵢ = x*ᵢ + Δxᵢ of a body of several materials (systems/pbf.py's docstring); Jacobi, as
+        ``apply_corrections``."""
+        h2 = h * h
+        dim = DIM
+        limit2 = cap * cap
+        for i in numba.prange(n):
+            r0 = rest_density[phase[i]]
+            v_i = mass[i] / r0
+            ax = 0.0
+            ay = 0.0
+            az = 0.0
+            base = pairs[0][i] if stored else 0
+            for k in range(count[i]):
+                j = index[i, k]
+                s_corr, ux, uy, uz = pair_again(x, i, j, base + k, code, h, h2, c_grad,
+                                                w_dq, tensile_k, stored, pairs, dim)
+                v_j = mass[j] / rest_density[phase[j]]
+                w = lam[i] * v_i + lam[j] * v_j + s_corr * 0.5 * (v_i + v_j)
+                ax, ay, az = add_weighted(w, ux, uy, uz, ax, ay, az)
+            ax, ay, az = add_wall_corrections(x, i, walls, h, c_grad, lam[i], ax, ay, az, stored,
+                                              b_pairs, dim)
+            weight = rest_body / r0
+            move(x, i, weight * ax, weight * ay, weight * az, limit2, lo, hi, out, omega, dim)
+
+    return PairPasses(constraint_lambdas, apply_corrections, constraint_lambdas_phases,
+                      apply_corrections_phases)
+
+
+PAIR_PASSES = {dim: _pair_passes(dim) for dim in (2, 3)}

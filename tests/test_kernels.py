@@ -130,7 +130,8 @@ def _both_ways(pos, other, code, h, c_grad, out):
     """Per pair (i, j): density_w_and_gradient, then density_w_between and spiky_gradient."""
     for i in range(pos.shape[0]):
         for j in range(other.shape[0]):
-            w, gx, gy, gz = density_w_and_gradient(pos, i, other, j, code, h, h * h, c_grad)
+            w, gx, gy, gz = density_w_and_gradient(pos, i, other, j, code, h, h * h, c_grad,
+                                                 pos.shape[1])
             w2 = density_w_between(pos, i, other, j, code, h, h * h)
             ux, uy, uz = spiky_gradient(pos, i, other, j, h, c_grad)
             out[i, j, 0], out[i, j, 1], out[i, j, 2], out[i, j, 3] = w, gx, gy, gz

@@ -12,6 +12,7 @@ import pytest
 import systems.density
 import systems.dfsph
 import systems.pbf
+import systems.pbf_kernels
 import systems.pressure_force
 import systems.viscosity_force
 import systems.viscosity_implicit
@@ -206,9 +207,7 @@ PHASE_KERNELS = [(systems.density, "compute_density_phases"),
                  (systems.pressure_force, "wcsph_pressure_force_phases"),
                  (systems.viscosity_force, "explicit_viscosity_phases"),
                  (systems.dfsph, "compute_factors_phases"), (systems.dfsph, "_source_phases"),
-                 (systems.dfsph, "_correct_phases"),
-                 (systems.pbf, "constraint_lambdas_phases"),
-                 (systems.pbf, "apply_corrections_phases"), (systems.pbf, "_finish_phases")]
+                 (systems.dfsph, "_correct_phases"), (systems.pbf, "_finish_phases")]
 
 
 @pytest.mark.parametrize("solver", SOLVERS)
@@ -218,6 +217,13 @@ def test_single_material_bodies_never_run_the_several_materials_kernels(solver, 
         original = getattr(module, name)
         monkeypatch.setattr(module, name,
                             lambda *a, _f=original, _n=name: calls.append(_n) or _f(*a))
+    def spy(name, kernel):
+        return lambda *a: calls.append(name) or kernel(*a)
+
+    for dim, passes in systems.pbf_kernels.PAIR_PASSES.items():    # PBF's, one set per dim
+        spied = {name: spy(name, getattr(passes, name))
+                 for name in ("lambdas_phases", "corrections_phases")}
+        monkeypatch.setitem(systems.pbf_kernels.PAIR_PASSES, dim, passes._replace(**spied))
     sim = scenes.dam_break(spacing=0.1, solver=solver)
     honey = scenes.build("honey", spacing=0.1, solver=solver, max_substeps=4)
     for _ in range(2):
@@ -228,6 +234,8 @@ def test_single_material_bodies_never_run_the_several_materials_kernels(solver, 
     mixed = two_layers(solver, spacing=0.1)
     mixed.step(1 / 60)
     assert {"compute_density_phases"} <= set(calls)
+    if solver == "pbf":              # the spies on PBF's per-dimension passes see their calls
+        assert {"lambdas_phases", "corrections_phases"} <= set(calls)
 
 
 def digest(sim):

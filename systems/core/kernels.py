@@ -149,10 +149,17 @@ def viscosity_w_3d(r, h, c):
 def separation(pos, i, other, j):
     """x_i − x_j as three components (z = 0 in 2D) and its squared length, in plain IEEE
     arithmetic (no fastmath) so that a neighbour test agrees with a numpy brute force exactly."""
+    return separation_in(pos, i, other, j, pos.shape[1])
+
+
+@numba.njit(inline="always", cache=True)
+def separation_in(pos, i, other, j, dim):
+    """``separation`` in ``dim`` dimensions: a kernel compiled for one dimension (a constant
+    ``dim``, systems/pbf_kernels.py) then compiles no branch for the other."""
     dx = pos[i, 0] - other[j, 0]
     dy = pos[i, 1] - other[j, 1]
     dz = 0.0
-    if pos.shape[1] == 3:
+    if dim == 3:
         dz = pos[i, 2] - other[j, 2]
     return dx, dy, dz, dx * dx + dy * dy + dz * dz
 
@@ -184,13 +191,19 @@ def coincident_direction(i, j, dim):
 def spiky_gradient(pos, i, other, j, h, c_grad):
     """∇ᵢW_spiky(xᵢ − xⱼ) as (gx, gy, gz); zero beyond h. Coincident points get the
     gradient's limit as r → 0, |∇W| = c h², along ``coincident_direction``."""
-    dx, dy, dz, r2 = separation(pos, i, other, j)
+    return spiky_gradient_in(pos, i, other, j, h, c_grad, pos.shape[1])
+
+
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def spiky_gradient_in(pos, i, other, j, h, c_grad, dim):
+    """``spiky_gradient`` in ``dim`` dimensions (see ``separation_in``)."""
+    dx, dy, dz, r2 = separation_in(pos, i, other, j, dim)
     if r2 >= h * h:
         return 0.0, 0.0, 0.0
     if r2 < (COINCIDENT * h) ** 2:
         if i == j:           # a particle and itself (fluid lists include it): no gradient
             return 0.0, 0.0, 0.0
-        ux, uy, uz = coincident_direction(i, j, pos.shape[1])
+        ux, uy, uz = coincident_direction(i, j, dim)
         s = c_grad * h * h
         return s * ux, s * uy, s * uz
     s = spiky_grad_factor(math.sqrt(r2), h, c_grad)
@@ -209,12 +222,13 @@ def density_w_between(pos, i, other, j, code, h, h2):
 
 
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
-def density_w_and_gradient(pos, i, other, j, code, h, h2, c_grad):
-    """``density_w_between`` and ``spiky_gradient`` of one pair, (w, gx, gy, gz), from one
-    separation and one square root: the same operations on the same values, so the same bits
-    as calling the two. LLVM did not merge the two calls' separations and roots: PBF's λ pass
-    read 96 ns a particle with the two calls and 74 with this (20k pool, float32)."""
-    dx, dy, dz, r2 = separation(pos, i, other, j)
+def density_w_and_gradient(pos, i, other, j, code, h, h2, c_grad, dim):
+    """``density_w_between`` and ``spiky_gradient`` of one pair in ``dim`` dimensions (see
+    ``separation_in``), (w, gx, gy, gz), from one separation and one square root: the same
+    operations on the same values, so the same bits as calling the two. LLVM did not merge the
+    two calls' separations and roots: PBF's λ pass read 97.8 ns a particle with the two calls
+    and 90.7 with this (stirred 20k pool, float32)."""
+    dx, dy, dz, r2 = separation_in(pos, i, other, j, dim)
     if r2 >= h2:
         return 0.0, 0.0, 0.0, 0.0
     r = math.sqrt(r2)
@@ -223,7 +237,7 @@ def density_w_and_gradient(pos, i, other, j, code, h, h2, c_grad):
     if r2 < (COINCIDENT * h) ** 2:
         if i == j:           # as spiky_gradient: a particle and itself
             return w, 0.0, 0.0, 0.0
-        ux, uy, uz = coincident_direction(i, j, pos.shape[1])
+        ux, uy, uz = coincident_direction(i, j, dim)
         s = c_grad * h * h
         return w, s * ux, s * uy, s * uz
     s = spiky_grad_factor(r, h, c_grad)
