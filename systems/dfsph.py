@@ -44,8 +44,7 @@ from systems.core.components import (Acceleration, BoundaryNeighbours, BoundaryP
 from systems.core.kernels import FASTMATH, fixed_order_mean
 from systems.core.pairs import PairData
 from systems.core.runtime import record_pass
-from systems.dfsph_kernels import (_correct, _correct_phases, _source, _source_phases,
-                                   compute_factors, compute_factors_phases)
+from systems.dfsph_kernels import PAIR_PASSES
 from systems.integrate import predict_velocity
 
 
@@ -184,10 +183,11 @@ class DFSPHDivergence(esper.Processor):
                     boundary.volume, bnbrs.index, bnbrs.count, kernel.h, kernel.spiky_grad,
                     *pairs, material.rest_density)
             t0 = time.perf_counter()
+            passes = PAIR_PASSES[pos.data.shape[1]]
             if phases is None:
-                compute_factors(*args, rho.data, s.factor)
+                passes.factors(*args, rho.data, s.factor)
             else:
-                compute_factors_phases(*args[:-1], *phases, rho.data, s.factor)
+                passes.factors_phases(*args[:-1], *phases, rho.data, s.factor)
             s.record("dfsph: factors" + (" + pair data" if pairs[0] else ""), "force",
                      time.perf_counter() - t0, fluid.count)
             max_rate = (material.rest_density * control.correction_speed / kernel.h
@@ -267,11 +267,12 @@ def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_gr
     iteration pass's wall time (benchmarks)."""
     moving = boundary_velocity is not None
     b_vel = boundary_velocity if moving else b_pos[:0]
-    source, correct = _source, _correct
+    passes = PAIR_PASSES[pos.shape[1]]
+    source, correct = passes.source, passes.correct
     args = (pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad, stored,
             pairs, b_pairs, rest_density, rho)
     if phases is not None:
-        source, correct = _source_phases, _correct_phases
+        source, correct = passes.source_phases, passes.correct_phases
         args = args[:-2] + tuple(phases) + (rho,)
         max_rate = max_rate / rest_density
     tolerance = 0.01 * tolerance_pct

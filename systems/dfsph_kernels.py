@@ -12,6 +12,8 @@ float32 they are rounded once.
 The one- and several-material kernels share their loops' pieces (inline, so each compiles to
 the operations written out, in the same order).
 """
+from typing import NamedTuple
+
 import numba
 
 from systems.core.kernels import FASTMATH, add_weighted, squared_norm
@@ -20,7 +22,7 @@ from systems.core.pairs import gradient_again, gradient_kept
 
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
 def add_wall_gradients(pos, i, b_pos, b_volume, b_index, b_count, h, c_grad, density, scale,
-                       ax, ay, az, stored, b_pairs, first):
+                       ax, ay, az, stored, b_pairs, first, dim):
     """(ax, ay, az) + Σ_b density·V_b·scale ∇Wᵢ_b, the product taken in that order (the walls
     count as fluid of ``density``; 1.0 and 1.0 sum V_b ∇W alone). ``first``: the factor pass,
     which computes each ∇Wᵢ_b (and keeps it when ``stored``); later passes read it back."""
@@ -28,38 +30,41 @@ def add_wall_gradients(pos, i, b_pos, b_volume, b_index, b_count, h, c_grad, den
     for k in range(b_count[i]):
         b = b_index[i, k]
         if first:
-            gx, gy, gz = gradient_kept(pos, i, b_pos, b, h, c_grad, stored, b_pairs[1], base + k)
+            gx, gy, gz = gradient_kept(pos, i, b_pos, b, h, c_grad, stored, b_pairs[1], base + k,
+                                       dim)
         else:
-            gx, gy, gz = gradient_again(pos, i, b_pos, b, h, c_grad, stored, b_pairs[1], base + k)
+            gx, gy, gz = gradient_again(pos, i, b_pos, b, h, c_grad, stored, b_pairs[1],
+                                        base + k, dim)
         ax, ay, az = add_weighted(density * b_volume[b] * scale, gx, gy, gz, ax, ay, az)
     return ax, ay, az
 
 
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
-def pair_divergence(vel, i, j, gx, gy, gz):
+def pair_divergence(vel, i, j, gx, gy, gz, dim):
     """(vᵢ − vⱼ)·∇Wᵢⱼ."""
     dv = (vel[i, 0] - vel[j, 0]) * gx + (vel[i, 1] - vel[j, 1]) * gy
-    if vel.shape[1] == 3:
+    if dim == 3:
         dv += (vel[i, 2] - vel[j, 2]) * gz
     return dv
 
 
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
 def add_wall_divergence(pos, vel, i, b_pos, b_volume, b_index, b_count, h, c_grad, density,
-                        div, b_vel, moving, stored, b_pairs):
+                        div, b_vel, moving, stored, b_pairs, dim):
     """div + Σ_b density·V_b (vᵢ − v_b)·∇Wᵢ_b (1.0 sums V_b (vᵢ − v_b)·∇W alone); v_b = 0
     unless ``moving`` (then ``b_vel`` holds it: floating bodies)."""
     base = b_pairs[0][i] if stored else 0
     for k in range(b_count[i]):
         b = b_index[i, k]
-        gx, gy, gz = gradient_again(pos, i, b_pos, b, h, c_grad, stored, b_pairs[1], base + k)
+        gx, gy, gz = gradient_again(pos, i, b_pos, b, h, c_grad, stored, b_pairs[1], base + k,
+                                    dim)
         vx = vel[i, 0]
         vy = vel[i, 1]
         if moving:
             vx -= b_vel[b, 0]
             vy -= b_vel[b, 1]
         dv = vx * gx + vy * gy
-        if pos.shape[1] == 3:
+        if dim == 3:
             vz = vel[i, 2]
             if moving:
                 vz -= b_vel[b, 2]
@@ -80,151 +85,179 @@ def store_source(i, rho_i, div, rest, rate, dt, density_mode, factor, kappa, err
     error[i] = e / rest
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
-def compute_factors(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad,
-                    stored, pairs, b_pairs, rest_density, rho, factor):
-    dim = pos.shape[1]
-    for i in numba.prange(n):
-        sx = 0.0
-        sy = 0.0
-        sz = 0.0
-        squares = 0.0
-        base = pairs[0][i] if stored else 0
-        for k in range(count[i]):
-            j = index[i, k]
-            gx, gy, gz = gradient_kept(pos, i, pos, j, h, c_grad, stored, pairs[1], base + k)
-            sx += mass[j] * gx
-            sy += mass[j] * gy
-            sz += mass[j] * gz
-            squares += mass[j] * mass[j] * (gx * gx + gy * gy + gz * gz)
-        sx, sy, sz = add_wall_gradients(pos, i, b_pos, b_volume, b_index, b_count, h, c_grad,
-                                        rest_density, 1.0, sx, sy, sz, stored, b_pairs, True)
-        denominator = squared_norm(sx, sy, sz, dim) + squares
-        factor[i] = rho[i] / denominator if denominator > 1e-9 else 0.0
+class DfsphPasses(NamedTuple):
+    """DFSPH's pair passes compiled for one dimension."""
+    factors: object
+    source: object
+    correct: object
+    factors_phases: object
+    source_phases: object
+    correct_phases: object
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
-def _source(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad, stored,
-            pairs, b_pairs, rest_density, rho, factor, vel, dt, density_mode, max_rate, kappa,
-            coef, error, b_vel, moving):
-    """Per particle: the error to remove (density: max(ρ* − ρ0, 0); divergence:
-    max(Dρ/Dt, 0)·dt) in units of ρ0, and the κ that removes it. One iteration removes at most
-    ``max_rate``·dt, ρ0 c/(h · max iterations), so that all iterations of a step together
-    correct no faster than sound at StepControl.correction_speed (the warm start is not
-    capped): a tiny step cannot "fix" a large compression at once (measured: 6000 m/s).
-    Also coefᵢ = κᵢ/ρᵢ, the per-particle factor of the correction pass's pair weights: worked
-    out once per particle here instead of once per pair there."""
-    for i in numba.prange(n):
-        div = 0.0
-        base = pairs[0][i] if stored else 0
-        for k in range(count[i]):
-            j = index[i, k]
-            gx, gy, gz = gradient_again(pos, i, pos, j, h, c_grad, stored, pairs[1], base + k)
-            div += mass[j] * pair_divergence(vel, i, j, gx, gy, gz)
-        div = add_wall_divergence(pos, vel, i, b_pos, b_volume, b_index, b_count, h, c_grad,
-                                  rest_density, div, b_vel, moving, stored, b_pairs)
-        store_source(i, rho[i], div, rest_density, max_rate, dt, density_mode, factor, kappa,
-                     error)
-        coef[i] = kappa[i] / rho[i]
+def _pair_passes(DIM):
+    """The pair passes with the dimension a compile-time constant (``DIM``, frozen into each
+    kernel; numba's cache keys on it), as PBF's (systems/pbf_kernels.py): 2D compiles no z
+    term and no 3D branch."""
+    @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+    def compute_factors(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad,
+                        stored, pairs, b_pairs, rest_density, rho, factor):
+        dim = DIM
+        for i in numba.prange(n):
+            sx = 0.0
+            sy = 0.0
+            sz = 0.0
+            squares = 0.0
+            base = pairs[0][i] if stored else 0
+            for k in range(count[i]):
+                j = index[i, k]
+                gx, gy, gz = gradient_kept(pos, i, pos, j, h, c_grad, stored, pairs[1], base + k,
+                                           dim)
+                sx += mass[j] * gx
+                sy += mass[j] * gy
+                sz += mass[j] * gz
+                squares += mass[j] * mass[j] * (gx * gx + gy * gy + gz * gz)
+            sx, sy, sz = add_wall_gradients(pos, i, b_pos, b_volume, b_index, b_count, h, c_grad,
+                                            rest_density, 1.0, sx, sy, sz, stored, b_pairs, True, dim)
+            denominator = squared_norm(sx, sy, sz, dim) + squares
+            factor[i] = rho[i] / denominator if denominator > 1e-9 else 0.0
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
-def _correct(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad, stored,
-             pairs, b_pairs, rest_density, rho, kappa, coef, vel, dt):
-    """vᵢ −= dt [Σⱼ mⱼ (κᵢ/ρᵢ + κⱼ/ρⱼ) ∇Wᵢⱼ + Σ_b ρ0 V_b κᵢ/ρᵢ ∇Wᵢ_b], κ/ρ read from ``coef``.
-    Gather form: reads κ, writes only row i (velocities of neighbours are not read)."""
-    dim = pos.shape[1]
-    for i in numba.prange(n):
-        ki = coef[i]
-        ax = 0.0
-        ay = 0.0
-        az = 0.0
-        base = pairs[0][i] if stored else 0
-        for k in range(count[i]):
-            j = index[i, k]
-            gx, gy, gz = gradient_again(pos, i, pos, j, h, c_grad, stored, pairs[1], base + k)
-            ax, ay, az = add_weighted(mass[j] * (ki + coef[j]), gx, gy, gz, ax, ay, az)
-        ax, ay, az = add_wall_gradients(pos, i, b_pos, b_volume, b_index, b_count, h, c_grad,
-                                        rest_density, ki, ax, ay, az, stored, b_pairs, False)
-        vel[i, 0] -= dt * ax
-        vel[i, 1] -= dt * ay
-        if dim == 3:
-            vel[i, 2] -= dt * az
+    @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+    def _source(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad, stored,
+                pairs, b_pairs, rest_density, rho, factor, vel, dt, density_mode, max_rate, kappa,
+                coef, error, b_vel, moving):
+        """Per particle: the error to remove (density: max(ρ* − ρ0, 0); divergence:
+        max(Dρ/Dt, 0)·dt) in units of ρ0, and the κ that removes it. One iteration removes at most
+        ``max_rate``·dt, ρ0 c/(h · max iterations), so that all iterations of a step together
+        correct no faster than sound at StepControl.correction_speed (the warm start is not
+        capped): a tiny step cannot "fix" a large compression at once (measured: 6000 m/s).
+        Also coefᵢ = κᵢ/ρᵢ, the per-particle factor of the correction pass's pair weights: worked
+        out once per particle here instead of once per pair there."""
+        dim = DIM
+        for i in numba.prange(n):
+            div = 0.0
+            base = pairs[0][i] if stored else 0
+            for k in range(count[i]):
+                j = index[i, k]
+                gx, gy, gz = gradient_again(pos, i, pos, j, h, c_grad, stored, pairs[1], base + k,
+                                            dim)
+                div += mass[j] * pair_divergence(vel, i, j, gx, gy, gz, dim)
+            div = add_wall_divergence(pos, vel, i, b_pos, b_volume, b_index, b_count, h, c_grad,
+                                      rest_density, div, b_vel, moving, stored, b_pairs, dim)
+            store_source(i, rho[i], div, rest_density, max_rate, dt, density_mode, factor, kappa,
+                         error)
+            coef[i] = kappa[i] / rho[i]
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
-def compute_factors_phases(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h,
-                           c_grad, stored, pairs, b_pairs, phase, rest_density, rho, factor):
-    """αᵢ of a body of several materials (systems/dfsph.py's docstring)."""
-    dim = pos.shape[1]
-    for i in numba.prange(n):
-        m = mass[i]
-        sx = 0.0
-        sy = 0.0
-        sz = 0.0
-        squares = 0.0
-        base = pairs[0][i] if stored else 0
-        for k in range(count[i]):
-            j = index[i, k]
-            gx, gy, gz = gradient_kept(pos, i, pos, j, h, c_grad, stored, pairs[1], base + k)
-            sx += gx
-            sy += gy
-            sz += gz
-            squares += (gx * gx + gy * gy + gz * gz) / mass[j]
-        bx, by, bz = add_wall_gradients(pos, i, b_pos, b_volume, b_index, b_count, h, c_grad,
-                                        1.0, 1.0, 0.0, 0.0, 0.0, stored, b_pairs, True)
-        r0 = rest_density[phase[i]]
-        sx = m * sx + r0 * bx
-        sy = m * sy + r0 * by
-        sz = m * sz + r0 * bz
-        denominator = squared_norm(sx, sy, sz, dim) + m * m * m * squares
-        factor[i] = rho[i] / denominator if denominator > 1e-9 else 0.0
+    @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+    def _correct(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad, stored,
+                 pairs, b_pairs, rest_density, rho, kappa, coef, vel, dt):
+        """vᵢ −= dt [Σⱼ mⱼ (κᵢ/ρᵢ + κⱼ/ρⱼ) ∇Wᵢⱼ + Σ_b ρ0 V_b κᵢ/ρᵢ ∇Wᵢ_b], κ/ρ read from ``coef``.
+        Gather form: reads κ, writes only row i (velocities of neighbours are not read)."""
+        dim = DIM
+        for i in numba.prange(n):
+            ki = coef[i]
+            ax = 0.0
+            ay = 0.0
+            az = 0.0
+            base = pairs[0][i] if stored else 0
+            for k in range(count[i]):
+                j = index[i, k]
+                gx, gy, gz = gradient_again(pos, i, pos, j, h, c_grad, stored, pairs[1], base + k,
+                                            dim)
+                ax, ay, az = add_weighted(mass[j] * (ki + coef[j]), gx, gy, gz, ax, ay, az)
+            ax, ay, az = add_wall_gradients(pos, i, b_pos, b_volume, b_index, b_count, h, c_grad,
+                                            rest_density, ki, ax, ay, az, stored, b_pairs, False, dim)
+            vel[i, 0] -= dt * ax
+            vel[i, 1] -= dt * ay
+            if dim == 3:
+                vel[i, 2] -= dt * az
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
-def _source_phases(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad,
-                   stored, pairs, b_pairs, phase, rest_density, rho, factor, vel, dt,
-                   density_mode, max_rate, kappa, coef, error, b_vel, moving):
-    """``_source`` of a body of several materials: ρ0ᵢ per particle, Dρᵢ/Dt with mᵢ, and
-    ``max_rate`` per unit of rest density; coefᵢ = tᵢ = κᵢ mᵢ²/ρᵢ."""
-    for i in numba.prange(n):
-        div = 0.0
-        base = pairs[0][i] if stored else 0
-        for k in range(count[i]):
-            j = index[i, k]
-            gx, gy, gz = gradient_again(pos, i, pos, j, h, c_grad, stored, pairs[1], base + k)
-            div += pair_divergence(vel, i, j, gx, gy, gz)
-        wall = add_wall_divergence(pos, vel, i, b_pos, b_volume, b_index, b_count, h, c_grad,
-                                   1.0, 0.0, b_vel, moving, stored, b_pairs)
-        r0 = rest_density[phase[i]]
-        store_source(i, rho[i], mass[i] * div + r0 * wall, r0, max_rate * r0, dt, density_mode,
-                     factor, kappa, error)
-        coef[i] = kappa[i] * mass[i] * mass[i] / rho[i]
+    @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+    def compute_factors_phases(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h,
+                               c_grad, stored, pairs, b_pairs, phase, rest_density, rho, factor):
+        """αᵢ of a body of several materials (systems/dfsph.py's docstring)."""
+        dim = DIM
+        for i in numba.prange(n):
+            m = mass[i]
+            sx = 0.0
+            sy = 0.0
+            sz = 0.0
+            squares = 0.0
+            base = pairs[0][i] if stored else 0
+            for k in range(count[i]):
+                j = index[i, k]
+                gx, gy, gz = gradient_kept(pos, i, pos, j, h, c_grad, stored, pairs[1], base + k,
+                                           dim)
+                sx += gx
+                sy += gy
+                sz += gz
+                squares += (gx * gx + gy * gy + gz * gz) / mass[j]
+            bx, by, bz = add_wall_gradients(pos, i, b_pos, b_volume, b_index, b_count, h, c_grad,
+                                            1.0, 1.0, 0.0, 0.0, 0.0, stored, b_pairs, True, dim)
+            r0 = rest_density[phase[i]]
+            sx = m * sx + r0 * bx
+            sy = m * sy + r0 * by
+            sz = m * sz + r0 * bz
+            denominator = squared_norm(sx, sy, sz, dim) + m * m * m * squares
+            factor[i] = rho[i] / denominator if denominator > 1e-9 else 0.0
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
-def _correct_phases(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad,
-                    stored, pairs, b_pairs, phase, rest_density, rho, kappa, coef, vel, dt):
-    """vᵢ −= dt [(1/mᵢ) Σⱼ (tᵢ + tⱼ) ∇Wᵢⱼ + ρ0ᵢ κᵢ/ρᵢ Σ_b V_b ∇Wᵢ_b], tᵢ = κᵢ mᵢ²/ρᵢ (Solenthaler &
-    Pajarola's pressure force), tᵢ read from ``coef``. Gather form, as ``_correct``."""
-    dim = pos.shape[1]
-    for i in numba.prange(n):
-        m = mass[i]
-        t_i = coef[i]
-        ax = 0.0
-        ay = 0.0
-        az = 0.0
-        base = pairs[0][i] if stored else 0
-        for k in range(count[i]):
-            j = index[i, k]
-            gx, gy, gz = gradient_again(pos, i, pos, j, h, c_grad, stored, pairs[1], base + k)
-            w = t_i + coef[j]
-            ax, ay, az = add_weighted(w, gx, gy, gz, ax, ay, az)
-        bx, by, bz = add_wall_gradients(pos, i, b_pos, b_volume, b_index, b_count, h, c_grad,
-                                        1.0, 1.0, 0.0, 0.0, 0.0, stored, b_pairs, False)
-        wall = rest_density[phase[i]] * kappa[i] / rho[i]
-        inv_m = 1.0 / m
-        vel[i, 0] -= dt * (inv_m * ax + wall * bx)
-        vel[i, 1] -= dt * (inv_m * ay + wall * by)
-        if dim == 3:
-            vel[i, 2] -= dt * (inv_m * az + wall * bz)
+    @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+    def _source_phases(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad,
+                       stored, pairs, b_pairs, phase, rest_density, rho, factor, vel, dt,
+                       density_mode, max_rate, kappa, coef, error, b_vel, moving):
+        """``_source`` of a body of several materials: ρ0ᵢ per particle, Dρᵢ/Dt with mᵢ, and
+        ``max_rate`` per unit of rest density; coefᵢ = tᵢ = κᵢ mᵢ²/ρᵢ."""
+        dim = DIM
+        for i in numba.prange(n):
+            div = 0.0
+            base = pairs[0][i] if stored else 0
+            for k in range(count[i]):
+                j = index[i, k]
+                gx, gy, gz = gradient_again(pos, i, pos, j, h, c_grad, stored, pairs[1], base + k,
+                                            dim)
+                div += pair_divergence(vel, i, j, gx, gy, gz, dim)
+            wall = add_wall_divergence(pos, vel, i, b_pos, b_volume, b_index, b_count, h, c_grad,
+                                       1.0, 0.0, b_vel, moving, stored, b_pairs, dim)
+            r0 = rest_density[phase[i]]
+            store_source(i, rho[i], mass[i] * div + r0 * wall, r0, max_rate * r0, dt, density_mode,
+                         factor, kappa, error)
+            coef[i] = kappa[i] * mass[i] * mass[i] / rho[i]
+
+
+    @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+    def _correct_phases(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad,
+                        stored, pairs, b_pairs, phase, rest_density, rho, kappa, coef, vel, dt):
+        """vᵢ −= dt [(1/mᵢ) Σⱼ (tᵢ + tⱼ) ∇Wᵢⱼ + ρ0ᵢ κᵢ/ρᵢ Σ_b V_b ∇Wᵢ_b], tᵢ = κᵢ mᵢ²/ρᵢ (Solenthaler &
+        Pajarola's pressure force), tᵢ read from ``coef``. Gather form, as ``_correct``."""
+        dim = DIM
+        for i in numba.prange(n):
+            m = mass[i]
+            t_i = coef[i]
+            ax = 0.0
+            ay = 0.0
+            az = 0.0
+            base = pairs[0][i] if stored else 0
+            for k in range(count[i]):
+                j = index[i, k]
+                gx, gy, gz = gradient_again(pos, i, pos, j, h, c_grad, stored, pairs[1], base + k,
+                                            dim)
+                w = t_i + coef[j]
+                ax, ay, az = add_weighted(w, gx, gy, gz, ax, ay, az)
+            bx, by, bz = add_wall_gradients(pos, i, b_pos, b_volume, b_index, b_count, h, c_grad,
+                                            1.0, 1.0, 0.0, 0.0, 0.0, stored, b_pairs, False, dim)
+            wall = rest_density[phase[i]] * kappa[i] / rho[i]
+            inv_m = 1.0 / m
+            vel[i, 0] -= dt * (inv_m * ax + wall * bx)
+            vel[i, 1] -= dt * (inv_m * ay + wall * by)
+            if dim == 3:
+                vel[i, 2] -= dt * (inv_m * az + wall * bz)
+
+    return DfsphPasses(compute_factors, _source, _correct, compute_factors_phases,
+                       _source_phases, _correct_phases)
+
+
+PAIR_PASSES = {dim: _pair_passes(dim) for dim in (2, 3)}

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import systems.density
+import systems.dfsph_kernels
 import systems.dfsph
 import systems.pbf
 import systems.pbf_kernels
@@ -206,8 +207,10 @@ def test_bad_materials_are_refused_naming_the_problem_and_change_nothing():
 PHASE_KERNELS = [(systems.density, "compute_density_phases"),
                  (systems.pressure_force, "wcsph_pressure_force_phases"),
                  (systems.viscosity_force, "explicit_viscosity_phases"),
-                 (systems.dfsph, "compute_factors_phases"), (systems.dfsph, "_source_phases"),
-                 (systems.dfsph, "_correct_phases"), (systems.pbf, "_finish_phases")]
+                 (systems.pbf, "_finish_phases")]
+# the solvers' pair passes, one set per dimension: (module, its PAIR_PASSES' several-material fields)
+PHASE_PASSES = [(systems.dfsph_kernels, ("factors_phases", "source_phases", "correct_phases")),
+                (systems.pbf_kernels, ("lambdas_phases", "corrections_phases"))]
 
 
 @pytest.mark.parametrize("solver", SOLVERS)
@@ -220,10 +223,10 @@ def test_single_material_bodies_never_run_the_several_materials_kernels(solver, 
     def spy(name, kernel):
         return lambda *a: calls.append(name) or kernel(*a)
 
-    for dim, passes in systems.pbf_kernels.PAIR_PASSES.items():    # PBF's, one set per dim
-        spied = {name: spy(name, getattr(passes, name))
-                 for name in ("lambdas_phases", "corrections_phases")}
-        monkeypatch.setitem(systems.pbf_kernels.PAIR_PASSES, dim, passes._replace(**spied))
+    for module, names in PHASE_PASSES:
+        for dim, passes in module.PAIR_PASSES.items():
+            spied = {name: spy(name, getattr(passes, name)) for name in names}
+            monkeypatch.setitem(module.PAIR_PASSES, dim, passes._replace(**spied))
     sim = scenes.dam_break(spacing=0.1, solver=solver)
     honey = scenes.build("honey", spacing=0.1, solver=solver, max_substeps=4)
     for _ in range(2):
@@ -234,8 +237,11 @@ def test_single_material_bodies_never_run_the_several_materials_kernels(solver, 
     mixed = two_layers(solver, spacing=0.1)
     mixed.step(1 / 60)
     assert {"compute_density_phases"} <= set(calls)
-    if solver == "pbf":              # the spies on PBF's per-dimension passes see their calls
+    # the spies on the solvers' per-dimension passes see their calls
+    if solver == "pbf":
         assert {"lambdas_phases", "corrections_phases"} <= set(calls)
+    if solver == "dfsph":
+        assert {"factors_phases", "source_phases", "correct_phases"} <= set(calls)
 
 
 def digest(sim):

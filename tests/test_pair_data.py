@@ -10,7 +10,7 @@ from systems.core.components import (BoundaryNeighbours, BoundaryParticles, Flui
                                      Phase)
 from systems.core.materials import FluidMaterial
 from systems.core.pairs import PairData
-from systems.dfsph_kernels import compute_factors
+from systems.dfsph_kernels import PAIR_PASSES
 from systems.viscosity_implicit import ImplicitViscosity
 
 SOLVERS = ("dfsph", "pbf")
@@ -95,7 +95,7 @@ def test_the_factor_pass_keeps_every_pairs_gradient_in_list_order():
     fluid.fit(nbrs.count, n, 2, np.float64)
     walls.fit(bnbrs.count, n, 2, np.float64)
     c_grad = 30.0 / (np.pi * h ** 5)
-    compute_factors(pos, mass, n, nbrs.index, nbrs.count, boundary.position, boundary.volume,
+    PAIR_PASSES[pos.shape[1]].factors(pos, mass, n, nbrs.index, nbrs.count, boundary.position, boundary.volume,
                     bnbrs.index, bnbrs.count, h, c_grad, True, (fluid.start, fluid.values),
                     (walls.start, walls.values), 1000.0, np.full(n, 1000.0), np.zeros(n))
 

@@ -160,7 +160,9 @@ def separation_in(pos, i, other, j, dim):
     dy = pos[i, 1] - other[j, 1]
     dz = 0.0
     if dim == 3:
-        dz = pos[i, 2] - other[j, 2]
+        # float64 as with the dimension read at run time, where the branch's two types merge
+        # (a constant dim drops the 0.0, and a float32 dz would round r² in float32)
+        dz = float(pos[i, 2] - other[j, 2])
     return dx, dy, dz, dx * dx + dy * dy + dz * dz
 
 

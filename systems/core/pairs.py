@@ -13,7 +13,7 @@ import numba
 import numpy as np
 
 from .grid import INDEX
-from .kernels import FASTMATH, spiky_gradient
+from .kernels import FASTMATH, spiky_gradient_in
 
 
 @dataclass(eq=False)
@@ -71,17 +71,18 @@ def kept(values, slot, dim):
 
 
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
-def gradient_kept(pos, i, other, j, h, c_grad, stored, values, slot):
-    """∇ᵢW_spiky of the pair (xᵢ, otherⱼ), computed, and kept in values[slot] when ``stored``."""
-    gx, gy, gz = spiky_gradient(pos, i, other, j, h, c_grad)
+def gradient_kept(pos, i, other, j, h, c_grad, stored, values, slot, dim):
+    """∇ᵢW_spiky of the pair (xᵢ, otherⱼ) in ``dim`` dimensions, computed, and kept in
+    values[slot] when ``stored``."""
+    gx, gy, gz = spiky_gradient_in(pos, i, other, j, h, c_grad, dim)
     if stored:
-        keep(values, slot, pos.shape[1], gx, gy, gz)
+        keep(values, slot, dim, gx, gy, gz)
     return gx, gy, gz
 
 
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
-def gradient_again(pos, i, other, j, h, c_grad, stored, values, slot):
+def gradient_again(pos, i, other, j, h, c_grad, stored, values, slot, dim):
     """The same gradient in a later pass at the same positions: read back when ``stored``."""
     if stored:
-        return kept(values, slot, pos.shape[1])
-    return spiky_gradient(pos, i, other, j, h, c_grad)
+        return kept(values, slot, dim)
+    return spiky_gradient_in(pos, i, other, j, h, c_grad, dim)
