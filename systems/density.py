@@ -20,6 +20,7 @@ import esper
 import numba
 
 from systems.core import components as c
+from systems.core.grid import neighbour
 from systems.core.kernels import FASTMATH, density_w_between
 
 
@@ -51,7 +52,7 @@ def wall_density(pos, i, b_pos, b_volume, b_index, b_count, code, h, h2):
     """Σ_b V_b W(rᵢ_b) (un-normalised): the walls' share of ρᵢ per unit of rest density."""
     wall = 0.0
     for k in range(b_count[i]):
-        b = b_index[i, k]
+        b = neighbour(b_index, i, k)
         wall += b_volume[b] * density_w_between(pos, i, b_pos, b, code, h, h2)
     return wall
 
@@ -63,7 +64,7 @@ def compute_density(pos, mass, n, index, count, b_pos, b_volume, b_index, b_coun
     for i in numba.prange(n):
         fluid = 0.0
         for k in range(count[i]):
-            j = index[i, k]
+            j = neighbour(index, i, k)
             fluid += mass[j] * density_w_between(pos, i, pos, j, code, h, h2)
         wall = wall_density(pos, i, b_pos, b_volume, b_index, b_count, code, h, h2)
         rho[i] = c_density * (fluid + rest_density * wall)
@@ -78,7 +79,7 @@ def compute_density_phases(pos, mass, n, index, count, b_pos, b_volume, b_index,
     for i in numba.prange(n):
         number = 0.0
         for k in range(count[i]):
-            j = index[i, k]
+            j = neighbour(index, i, k)
             number += density_w_between(pos, i, pos, j, code, h, h2)
         wall = wall_density(pos, i, b_pos, b_volume, b_index, b_count, code, h, h2)
         rho[i] = c_density * (mass[i] * number + rest_density[phase[i]] * wall)

@@ -16,6 +16,7 @@ from typing import NamedTuple
 
 import numba
 
+from systems.core.grid import neighbour
 from systems.core.kernels import FASTMATH, add_weighted, squared_norm
 from systems.core.pairs import gradient_again, gradient_kept
 
@@ -28,7 +29,7 @@ def add_wall_gradients(pos, i, b_pos, b_volume, b_index, b_count, h, c_grad, den
     which computes each ∇Wᵢ_b (and keeps it when ``stored``); later passes read it back."""
     base = b_pairs[0][i] if stored else 0
     for k in range(b_count[i]):
-        b = b_index[i, k]
+        b = neighbour(b_index, i, k)
         if first:
             gx, gy, gz = gradient_kept(pos, i, b_pos, b, h, c_grad, stored, b_pairs[1], base + k,
                                        dim)
@@ -55,7 +56,7 @@ def add_wall_divergence(pos, vel, i, b_pos, b_volume, b_index, b_count, h, c_gra
     unless ``moving`` (then ``b_vel`` holds it: floating bodies)."""
     base = b_pairs[0][i] if stored else 0
     for k in range(b_count[i]):
-        b = b_index[i, k]
+        b = neighbour(b_index, i, k)
         gx, gy, gz = gradient_again(pos, i, b_pos, b, h, c_grad, stored, b_pairs[1], base + k,
                                     dim)
         vx = vel[i, 0]
@@ -110,7 +111,7 @@ def _pair_passes(DIM):
             squares = 0.0
             base = pairs[0][i] if stored else 0
             for k in range(count[i]):
-                j = index[i, k]
+                j = neighbour(index, i, k)
                 gx, gy, gz = gradient_kept(pos, i, pos, j, h, c_grad, stored, pairs[1], base + k,
                                            dim)
                 sx += mass[j] * gx
@@ -139,7 +140,7 @@ def _pair_passes(DIM):
             div = 0.0
             base = pairs[0][i] if stored else 0
             for k in range(count[i]):
-                j = index[i, k]
+                j = neighbour(index, i, k)
                 gx, gy, gz = gradient_again(pos, i, pos, j, h, c_grad, stored, pairs[1], base + k,
                                             dim)
                 div += mass[j] * pair_divergence(vel, i, j, gx, gy, gz, dim)
@@ -163,7 +164,7 @@ def _pair_passes(DIM):
             az = 0.0
             base = pairs[0][i] if stored else 0
             for k in range(count[i]):
-                j = index[i, k]
+                j = neighbour(index, i, k)
                 gx, gy, gz = gradient_again(pos, i, pos, j, h, c_grad, stored, pairs[1], base + k,
                                             dim)
                 ax, ay, az = add_weighted(mass[j] * (ki + coef[j]), gx, gy, gz, ax, ay, az)
@@ -188,7 +189,7 @@ def _pair_passes(DIM):
             squares = 0.0
             base = pairs[0][i] if stored else 0
             for k in range(count[i]):
-                j = index[i, k]
+                j = neighbour(index, i, k)
                 gx, gy, gz = gradient_kept(pos, i, pos, j, h, c_grad, stored, pairs[1], base + k,
                                            dim)
                 sx += gx
@@ -216,7 +217,7 @@ def _pair_passes(DIM):
             div = 0.0
             base = pairs[0][i] if stored else 0
             for k in range(count[i]):
-                j = index[i, k]
+                j = neighbour(index, i, k)
                 gx, gy, gz = gradient_again(pos, i, pos, j, h, c_grad, stored, pairs[1], base + k,
                                             dim)
                 div += pair_divergence(vel, i, j, gx, gy, gz, dim)
@@ -242,7 +243,7 @@ def _pair_passes(DIM):
             az = 0.0
             base = pairs[0][i] if stored else 0
             for k in range(count[i]):
-                j = index[i, k]
+                j = neighbour(index, i, k)
                 gx, gy, gz = gradient_again(pos, i, pos, j, h, c_grad, stored, pairs[1], base + k,
                                             dim)
                 w = t_i + coef[j]

@@ -15,6 +15,7 @@ from typing import NamedTuple
 
 import numba
 
+from systems.core.grid import neighbour
 from systems.core.kernels import (FASTMATH, add_weighted, density_w_and_gradient,
                                   spiky_gradient_in, squared_norm)
 from systems.core.pairs import keep, kept
@@ -34,7 +35,7 @@ def add_wall_terms(x, i, walls, h, h2, code, c_grad, gx, gy, gz, stored, b_pairs
     b_pos, b_volume, b_index, b_count = walls
     wall = 0.0
     for k in range(b_count[i]):
-        b = b_index[i, k]
+        b = neighbour(b_index, i, k)
         w, ux, uy, uz = density_w_and_gradient(x, i, b_pos, b, code, h, h2, c_grad, dim)
         wall += b_volume[b] * w
         if stored:
@@ -48,7 +49,7 @@ def add_wall_corrections(x, i, walls, h, c_grad, lam_i, ax, ay, az, stored, b_pa
     """(ax, ay, az) + Σ_b V_b λᵢ ∇Wᵢ_b."""
     b_pos, b_volume, b_index, b_count = walls
     for k in range(b_count[i]):
-        b = b_index[i, k]
+        b = neighbour(b_index, i, k)
         if stored:
             ux, uy, uz = kept(b_pairs[1], b_pairs[0][i] + k, dim)
         else:
@@ -130,7 +131,7 @@ def _pair_passes(DIM):
             squares = 0.0
             base = pairs[0][i] if stored else 0
             for k in range(count[i]):
-                j = index[i, k]
+                j = neighbour(index, i, k)
                 w_ij, ux, uy, uz = pair_terms(x, i, j, base + k, code, h, h2, c_grad,
                                               w_dq, tensile_k, stored, pairs, dim)
                 rho += mass[j] * w_ij
@@ -162,7 +163,7 @@ def _pair_passes(DIM):
             az = 0.0
             base = pairs[0][i] if stored else 0
             for k in range(count[i]):
-                j = index[i, k]
+                j = neighbour(index, i, k)
                 s_corr, ux, uy, uz = pair_again(x, i, j, base + k, code, h, h2, c_grad,
                                                 w_dq, tensile_k, stored, pairs, dim)
                 w = mass[j] * inv_rho0 * (lam[i] + lam[j] + s_corr)
@@ -190,7 +191,7 @@ def _pair_passes(DIM):
             squares = 0.0
             base = pairs[0][i] if stored else 0
             for k in range(count[i]):
-                j = index[i, k]
+                j = neighbour(index, i, k)
                 w_ij, ux, uy, uz = pair_terms(x, i, j, base + k, code, h, h2, c_grad,
                                               w_dq, tensile_k, stored, pairs, dim)
                 number += w_ij
@@ -227,7 +228,7 @@ def _pair_passes(DIM):
             az = 0.0
             base = pairs[0][i] if stored else 0
             for k in range(count[i]):
-                j = index[i, k]
+                j = neighbour(index, i, k)
                 s_corr, ux, uy, uz = pair_again(x, i, j, base + k, code, h, h2, c_grad,
                                                 w_dq, tensile_k, stored, pairs, dim)
                 v_j = mass[j] / rest_density[phase[j]]

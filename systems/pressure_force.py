@@ -32,6 +32,7 @@ import numpy as np
 from systems.core.components import (Acceleration, BoundaryNeighbours, BoundaryParticles, Density,
                                Fluid, FluidNeighbours, Kernel, Mass, Material, Phase, Position,
                                Pressure, Velocity, WCSPH)
+from systems.core.grid import neighbour
 from systems.core.kernels import COINCIDENT, FASTMATH, coincident_direction, separation, spiky_grad_factor
 
 
@@ -113,7 +114,7 @@ def wall_gradient(pos, i, b_pos, b_volume, b_index, b_count, h, c_grad, r_min):
     by = 0.0
     bz = 0.0
     for k in range(b_count[i]):
-        b = b_index[i, k]
+        b = neighbour(b_index, i, k)
         dx, dy, dz, r2 = separation(pos, i, b_pos, b)
         r = max(math.sqrt(r2), r_min)
         g = b_volume[b] * spiky_grad_factor(r, h, c_grad)
@@ -147,7 +148,7 @@ def wcsph_pressure_force(pos, vel, mass, rho, n, index, count, b_pos, b_volume, 
         ay = 0.0
         az = 0.0
         for k in range(count[i]):
-            j = index[i, k]
+            j = neighbour(index, i, k)
             if j == i:
                 continue
             dx, dy, dz, r2 = pair_separation(pos, i, j, r_min)
@@ -183,7 +184,7 @@ def wcsph_pressure_force_phases(pos, vel, mass, rho, n, index, count, b_pos, b_v
         ay = 0.0
         az = 0.0
         for k in range(count[i]):
-            j = index[i, k]
+            j = neighbour(index, i, k)
             if j == i:
                 continue
             dx, dy, dz, r2 = pair_separation(pos, i, j, r_min)

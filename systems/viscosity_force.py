@@ -17,6 +17,7 @@ import numpy as np
 from systems.core.components import (Acceleration, Density, Fluid, FluidNeighbours, Kernel, Mass,
                                Phase, Position, Velocity, Viscosity)
 from systems.core import checks
+from systems.core.grid import neighbour
 from systems.core.kernels import FASTMATH, separation, viscosity_laplacian
 from systems.core.materials import pair_viscosity
 from systems.viscosity_implicit import ImplicitViscosity, ViscousCorrection
@@ -71,7 +72,7 @@ def explicit_viscosity(pos, vel, mass, rho, n, index, count, h, c_lap, mu, acc):
         ay = 0.0
         az = 0.0
         for k in range(count[i]):
-            j = index[i, k]
+            j = neighbour(index, i, k)
             _, _, _, r2 = separation(pos, i, pos, j)
             w = mass[j] / rho[j] * viscosity_laplacian(math.sqrt(r2), h, c_lap)
             ax += w * (vel[j, 0] - vel[i, 0])
@@ -96,7 +97,7 @@ def explicit_viscosity_phases(pos, vel, mass, rho, n, index, count, h, c_lap, ph
         ay = 0.0
         az = 0.0
         for k in range(count[i]):
-            j = index[i, k]
+            j = neighbour(index, i, k)
             _, _, _, r2 = separation(pos, i, pos, j)
             w = (pair_mu[a, phase[j]] * mass[j] / rho[j]
                  * viscosity_laplacian(math.sqrt(r2), h, c_lap))

@@ -13,6 +13,7 @@ import numba
 
 from systems.core.components import (Acceleration, Density, Fluid, FluidNeighbours, Kernel, Mass,
                                Position, Velocity)
+from systems.core.grid import neighbour
 from systems.core.kernels import FASTMATH, density_w, separation
 
 
@@ -46,7 +47,7 @@ def xsph_smoothing(pos, vel, mass, rho, n, index, count, h, code, c_density, rat
         sy = 0.0
         sz = 0.0
         for k in range(count[i]):
-            j = index[i, k]
+            j = neighbour(index, i, k)
             if j == i:
                 continue
             _, _, _, r2 = separation(pos, i, pos, j)

@@ -21,6 +21,14 @@ INDEX = np.int32
 
 
 @numba.njit(inline="always", cache=True)
+def neighbour(index, i, k):
+    """Entry k of row i's list, unsigned: numba then indexes the arrays with it without its
+    negative-index wraparound (a shift, a mask and an add per array read with j). Measured on
+    PBF's λ pass, stirred 20k pool: 87 → 78 ns a particle, the same bits."""
+    return numba.uint32(index[i, k])
+
+
+@numba.njit(inline="always", cache=True)
 def cell_coords(pos, i, origin, inv_cell, dims):
     """Integer cell (ix, iy, iz) of row i, clamped into the grid."""
     ix = min(max(int((pos[i, 0] - origin[0]) * inv_cell), 0), dims[0] - 1)
