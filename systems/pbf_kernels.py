@@ -71,7 +71,7 @@ def pair_terms(x, i, j, slot, code, h, h2, c_grad, w_dq, tensile_k, stored, pair
     w, ux, uy, uz = density_w_and_gradient(x, i, x, j, code, h, h2, c_grad, dim)
     if stored:
         keep(pairs[1], slot, dim, ux, uy, uz)
-        pairs[1][slot, dim] = tensile_of(w, w_dq, tensile_k)
+        pairs[1][numba.uint64(slot), dim] = tensile_of(w, w_dq, tensile_k)
     return w, ux, uy, uz
 
 
@@ -80,7 +80,7 @@ def pair_again(x, i, j, slot, code, h, h2, c_grad, w_dq, tensile_k, stored, pair
     """s_corr and ∇Wᵢⱼ of a pair in the correction pass: read back, or computed again."""
     if stored:
         ux, uy, uz = kept(pairs[1], slot, dim)
-        return 1.0 * pairs[1][slot, dim], ux, uy, uz
+        return 1.0 * pairs[1][numba.uint64(slot), dim], ux, uy, uz
     w, ux, uy, uz = density_w_and_gradient(x, i, x, j, code, h, h2, c_grad, dim)
     return tensile_of(w, w_dq, tensile_k), ux, uy, uz
 

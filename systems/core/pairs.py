@@ -55,6 +55,7 @@ def packed_starts(count, n, start):
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
 def keep(values, slot, dim, ux, uy, uz):
     """values[slot, :dim] = (ux, uy[, uz])."""
+    slot = numba.uint64(slot)          # unsigned: no negative-index wraparound (grid.neighbour)
     values[slot, 0] = ux
     values[slot, 1] = uy
     if dim == 3:
@@ -64,6 +65,7 @@ def keep(values, slot, dim, ux, uy, uz):
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
 def kept(values, slot, dim):
     """The (ux, uy, uz) ``keep`` stored (uz = 0 in 2D), as float64."""
+    slot = numba.uint64(slot)
     uz = 0.0
     if dim == 3:
         uz = 1.0 * values[slot, 2]
