@@ -12,7 +12,7 @@ import numpy as np
 
 from systems.core.components import (BoundaryNeighbours, BoundaryParticles, CellGrid, Fluid,
                                FluidNeighbours, Kernel, ListSkin, ParticleArray, Position)
-from systems.core.grid import build_neighbour_lists, gather_rows, sort_by_cell
+from systems.core.grid import build_neighbour_lists, gather_rows, neighbour, sort_by_cell
 from systems.core.kernels import separation
 
 
@@ -107,7 +107,7 @@ def filter_within(pos, n, other, h2, s_index, s_count, index, count):
     for i in numba.prange(n):
         k = 0
         for m in range(s_count[i]):
-            j = s_index[i, m]
+            j = neighbour(s_index, i, m)
             _, _, _, r2 = separation(pos, i, other, j)
             if k < stride:
                 index[i, k] = j

@@ -81,7 +81,7 @@ def gather_rows(src, order, n, dst):
     a = src.reshape(src.shape[0], width)
     b = dst.reshape(dst.shape[0], width)
     for k in numba.prange(n):
-        i = order[k]
+        i = numba.uint32(order[k])       # unsigned: no wraparound (``neighbour``)
         for d in range(width):
             b[k, d] = a[i, d]
 
@@ -94,7 +94,7 @@ def scatter_rows(src, order, n, dst):
     a = src.reshape(src.shape[0], width)
     b = dst.reshape(dst.shape[0], width)
     for k in numba.prange(n):
-        i = order[k]
+        i = numba.uint32(order[k])
         for d in range(width):
             b[i, d] = a[k, d]
 
@@ -126,7 +126,8 @@ def build_neighbour_lists(pos, n, other, other_start, origin, inv_cell, dims, h2
         for zz in range(z_lo, z_hi + 1):
             for yy in range(max(iy - reach, 0), min(iy + reach, ny - 1) + 1):
                 row = (zz * ny + yy) * nx
-                for j in range(other_start[row + x_lo], other_start[row + x_hi + 1]):
+                for candidate in range(other_start[row + x_lo], other_start[row + x_hi + 1]):
+                    j = numba.uint32(candidate)     # unsigned: no wraparound (``neighbour``)
                     _, _, _, r2 = separation(pos, i, other, j)
                     # no branch on the distance: every candidate is written to the next free
                     # slot and kept only if within h. Where the water is stirred that test's
