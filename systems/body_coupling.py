@@ -32,6 +32,7 @@ import numpy as np
 
 from systems.core.components import (Acceleration, BoundaryNeighbours, BoundaryParticles, Density,
                                      Fluid, Kernel, Mass, Material, Position, Velocity)
+from systems.core.grid import neighbour
 from systems.core.query import cell_volume_per_rest_volume
 from systems.core.kernels import COINCIDENT, FASTMATH, separation, spiky_grad_factor, viscosity_laplacian
 from systems.core.stages import CONSTRAINTS, FORCES
@@ -166,7 +167,7 @@ def reaction(x, n, coef, b_index, b_count, b_pos, b_volume, b_owner, body_x, h, 
         if ci == 0.0:
             continue
         for m in range(b_count[i]):
-            b = b_index[i, m]
+            b = neighbour(b_index, i, m)
             k = BODY_OWNER - b_owner[b]
             if k < 0:
                 continue
@@ -188,7 +189,7 @@ def drag(pos, vel, mass, rho, n, b_index, b_count, b_pos, b_volume, b_owner, bod
     docstring): into aᵢ, and −mᵢ aᵢ into out[k], serially (body_w: ``spin``)."""
     for i in range(n):
         for m in range(b_count[i]):
-            b = b_index[i, m]
+            b = neighbour(b_index, i, m)
             k = BODY_OWNER - b_owner[b]
             if k < 0 or mu[k] <= 0.0:
                 continue

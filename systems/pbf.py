@@ -321,7 +321,7 @@ def _finish(x_star, prediction, lam_sum, rho_star, order, acc, rest_density, n, 
     scatter so every row is written once."""
     land_on(x_star, prediction, acc, n, dt)
     for k in numba.prange(n):
-        i = order[k]
+        i = numba.uint32(order[k])
         r = rho_star[k]
         pressure[i] = -lam_sum[k] * r * r / (rest_density * dt * dt)
         error[k] = max(r / rest_density - 1.0, 0.0)
@@ -347,7 +347,7 @@ def _finish_phases(x_star, prediction, lam_sum, rho_star, order, acc, rest_body,
     """``_finish`` with each particle's own ρ0ᵢ (``phase`` in sorted order, like λ and ρ*)."""
     land_on(x_star, prediction, acc, n, dt)
     for k in numba.prange(n):
-        i = order[k]
+        i = numba.uint32(order[k])
         r = rho_star[k]
         r0 = rest_density[phase[k]]
         pressure[i] = -lam_sum[k] * r * r * rest_body / (r0 * r0 * dt * dt)

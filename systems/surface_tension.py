@@ -75,6 +75,7 @@ import numpy as np
 
 from systems.core.components import (Acceleration, CellGrid, Fluid, ListSkin, Mass,
                                NeighbourList, ParticleArray, Position, StepControl)
+from systems.core.grid import neighbour
 from systems.core.kernels import FASTMATH, constants, spiky_grad_factor, spiky_gradient
 from systems.core.stages import FORCES
 from systems.neighbour_grid import fill_lists, unsorted_drift
@@ -253,7 +254,8 @@ def surface_normals(pos, n, index, count, support, c_grad, volume, start, end, g
         gy = 0.0
         gz = 0.0
         for k in range(count[i]):
-            wx, wy, wz = spiky_gradient(pos, i, pos, index[i, k], support, c_grad)
+            wx, wy, wz = spiky_gradient(pos, i, pos, neighbour(index, i, k), support,
+                                        c_grad)
             gx += wx
             gy += wy
             gz += wz
@@ -293,7 +295,7 @@ def curvature_force(pos, mass, n, index, count, support, c_grad, volume, sigma_c
         spread = 0.0        # Σ V (n̂ⱼ − n̂ᵢ)·∇ᵢW
         moment = 0.0        # Σ V (xⱼ − xᵢ)·(I − n̂ᵢn̂ᵢᵀ)∇ᵢW
         for k in range(count[i]):
-            j = index[i, k]
+            j = neighbour(index, i, k)
             wj = weight[j]
             if wj == 0.0:
                 continue

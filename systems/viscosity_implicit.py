@@ -44,6 +44,7 @@ import numpy as np
 from systems.core.components import (Acceleration, BoundaryNeighbours, BoundaryParticles, Density,
                                Fluid, FluidNeighbours, Gravity, Kernel, Mass, ParticleArray,
                                Phase, Position, Velocity)
+from systems.core.grid import neighbour
 from systems.core.kernels import FASTMATH, separation, spiky_grad_factor
 from systems.core.pairs import PairData
 from systems.integrate import predict_velocity
@@ -163,7 +164,7 @@ def wall_rows(pos, i, vec, bpos, bvol, bindex, bcount, h, c_grad, cw, ox, oy, oz
     dim = pos.shape[1]
     base = b_pairs[0][i] if stored else 0
     for k in range(bcount[i]):
-        j = bindex[i, k]
+        j = neighbour(bindex, i, k)
         w, dx, dy, dz = pair_weight_kept(pos, i, bpos, j, h, c_grad, first, stored, b_pairs[1],
                                          base + k)
         w *= cw * bvol[j]
@@ -212,7 +213,7 @@ def apply_matrix(pos, mass, rho, n, index, count, bpos, bvol, bindex, bcount, h,
             ci = coeff * mass[i] / rho[i]
             base = pairs[0][i] if stored else 0
             for k in range(count[i]):
-                j = index[i, k]
+                j = neighbour(index, i, k)
                 if j == i:
                     continue
                 w, dx, dy, dz = pair_weight_kept(pos, i, pos, j, h, c_grad, want_diag, stored,
@@ -251,7 +252,7 @@ def apply_matrix_phases(pos, mass, rho, n, index, count, bpos, bvol, bindex, bco
             ci = coeff * mass[i] / rho[i]
             base = pairs[0][i] if stored else 0
             for k in range(count[i]):
-                j = index[i, k]
+                j = neighbour(index, i, k)
                 if j == i:
                     continue
                 w, dx, dy, dz = pair_weight_kept(pos, i, pos, j, h, c_grad, want_diag, stored,
