@@ -198,18 +198,10 @@ def spiky_gradient(pos, i, other, j, h, c_grad):
 
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
 def spiky_gradient_in(pos, i, other, j, h, c_grad, dim):
-    """``spiky_gradient`` in ``dim`` dimensions (see ``separation_in``)."""
-    dx, dy, dz, r2 = separation_in(pos, i, other, j, dim)
-    if r2 >= h * h:
-        return 0.0, 0.0, 0.0
-    if r2 < (COINCIDENT * h) ** 2:
-        if i == j:           # a particle and itself (fluid lists include it): no gradient
-            return 0.0, 0.0, 0.0
-        ux, uy, uz = coincident_direction(i, j, dim)
-        s = c_grad * h * h
-        return s * ux, s * uy, s * uz
-    s = spiky_grad_factor(math.sqrt(r2), h, c_grad)
-    return s * dx, s * dy, s * dz
+    """``spiky_gradient`` in ``dim`` dimensions (see ``separation_in``): the gradient part of
+    ``density_w_and_gradient``, one formula for both (the unused W compiles away)."""
+    _, gx, gy, gz = density_w_and_gradient(pos, i, other, j, 0, h, h * h, c_grad, dim)
+    return gx, gy, gz
 
 
 # Pieces of the systems' pair loops, shared by their one- and several-material kernels. Inlined,
