@@ -28,7 +28,9 @@ def reserve(components, needed):
         grown[:cap] = comp.data[:cap]
         comp.data = grown
     for grid in _find(components, CellGrid):
-        grid.order = np.zeros(new_cap, grid.order.dtype)
+        order = np.zeros(new_cap, grid.order.dtype)
+        order[:cap] = grid.order[:cap]      # the last sort's, which the queries still read
+        grid.order = order
         grid.scratch_cell = np.zeros(new_cap, grid.scratch_cell.dtype)
         grid.spares.clear()
     lasting = [(s.fluid, s.walls) for s in _find(components, ListSkin)]
