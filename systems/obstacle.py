@@ -140,6 +140,11 @@ class ObstacleCollision(esper.Processor):
             sim.remove_boundary(k)
         sim.detach(Obstacles)
 
+    def at_rest(self, speed):
+        """Still obstacles keep resting water where it is (their motion is
+        obstacle_motion's; systems/sleep.py)."""
+        return True
+
     def process(self, dt):
         for _, (fluid, obs, pos, vel) in esper.get_components(*self.requires):
             push_out(pos.data, vel.data, fluid.count, dt, obs.kinds, obs.params, obs.first,
@@ -152,6 +157,11 @@ class ObstacleMotion(esper.Processor):
     name = "obstacle_motion"
     stage = SOURCES
     requires = (Fluid, Obstacles, BoundaryParticles, CellGrid)
+
+    def at_rest(self, speed):
+        """No obstacle moves (systems/sleep.py)."""
+        return not any(np.any(obs.amplitude != 0.0)
+                       for _, (_, obs, _, _) in esper.get_components(*self.requires))
 
     def process(self, dt):
         for _, (_, obs, boundary, grid) in esper.get_components(*self.requires):
@@ -217,7 +227,7 @@ def shape_distance(x, y, z, dim, kind, p, first, last, vertices):
         return r - p[3], dx / r, dy / r, dz / r
     if kind == BOX:
         q = np.empty(3)
-        c = (x, y, z)
+        c = (np.float64(x), np.float64(y), np.float64(z))   # one type: a float32 body's x, y, z = 0.0
         for d in range(3):
             centre = 0.5 * (p[d] + p[3 + d])
             half = 0.5 * (p[3 + d] - p[d])
