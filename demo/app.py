@@ -317,7 +317,7 @@ class DemoApp:
         top = (f"{self.label}  ·  {sim.count} particles  ·  {sim.solver}  ·  {fps:4.1f} fps  ·  "
                f"t = {sim.time:5.2f} s" + ("  ·  slow motion" if sim.last_step.slow_motion else "")
                + (f"  ·  budget {sim.budget_ms:g} ms, quality {sim.last_step.quality}" if sim.budget_ms else "")
-               + ("  ·  paused" if self.paused else ""))
+               + ("  ·  asleep" if sim.last_step.asleep else "") + ("  ·  paused" if self.paused else ""))
         systems = "  ".join(f"{k} {v:.1f}" for k, v in sim.timings.items())
         bottom = f"ms per frame: {systems}"
         if self.screen.get_width() >= 1200:

@@ -15,6 +15,9 @@ One tick, read top to bottom::
 
 A system whose components no entity has is skipped, so a scene pays nothing for what it lacks:
 without triggers or splashes no FRAME system runs and no Outbox exists, so none is dispatched.
+With the sleep effect, water that has come to rest skips the substeps and the FRAME systems of
+a frame until something can move it (systems/sleep.py: ``stays_asleep`` before the substeps,
+``after_frame`` after them).
 
 Frame → substeps. Each substep's dt is ``λ h / (c + |v|max)`` (λ = ``StepControl.cfl``, h the
 kernel support, c the WCSPH sound speed — for incompressible solvers √(2 g H), the speed a fall
@@ -42,6 +45,7 @@ from systems.core import checks
 from systems.core.components import (WCSPH, Fluid, Gravity, Kernel, Material, Outbox, StepControl,
                                      Stirrer, Velocity)
 from systems.core.stages import CONSTRAINTS, DIVERGENCE, FORCES, FRAME, PRESSURE, SLOTS, SOURCES
+from systems import sleep
 from systems.integrate import max_speed
 from systems.rigid_body import RigidBodies
 from systems.registry import REGISTRY
@@ -86,6 +90,8 @@ class StepInfo(NamedTuple):
     quality: int = 0
     # the solver's mean density error after the frame's last substep (%); NaN for WCSPH
     density_error: float = math.nan
+    # the water slept through the frame (systems/sleep.py): time passed, nothing was computed
+    asleep: bool = False
 
 
 class FluidProcessor(esper.Processor):
@@ -183,6 +189,14 @@ class FluidProcessor(esper.Processor):
 
     def _advance(self, frame_dt, quality=None, max_substeps=None):
         active = [s for s in self.systems if esper.get_components(*s.requires)]
+        if sleep.stays_asleep(active):        # water at rest, untouched: time passes
+            simulated, self.carried = float(frame_dt) + self.carried, 0.0
+            self.time += simulated
+            self.timings = {}
+            error = getattr(self._settings(), "density_error_pct", math.nan)
+            self.last_step = StepInfo(float(frame_dt), simulated, 0, False, 0, float(error),
+                                      asleep=True)
+            return self.last_step
         bodies = esper.get_components(Fluid, Kernel, StepControl, Velocity)
         for _, (fluid, _, control, vel) in bodies:
             control.max_speed = self.max_speed(vel.data, fluid.count)
@@ -229,6 +243,8 @@ class FluidProcessor(esper.Processor):
                 t0 = time.perf_counter()
                 system.process(simulated)
                 totals[system.name] = time.perf_counter() - t0
+        if substeps:
+            sleep.after_frame(active, simulated)
         self.timings = {name: 1e3 * s for name, s in totals.items()}
         error = getattr(self._settings(), "density_error_pct", math.nan)
         self.last_step = StepInfo(float(frame_dt), simulated, substeps, remaining > 0.0, level,

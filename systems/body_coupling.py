@@ -110,6 +110,10 @@ class BodyPushOut(esper.Processor):
     stage = CONSTRAINTS
     requires = (Fluid, RigidBodies, Position, Velocity, Mass, Kernel)
 
+    def at_rest(self, speed):
+        """Whether the bodies move is body_integrate's to say (systems/sleep.py)."""
+        return True
+
     def process(self, dt):
         for _, (fluid, bodies, pos, vel, mass, kernel) in esper.get_components(*self.requires):
             n = fluid.count

@@ -49,6 +49,10 @@ class BodyFilmDrain(esper.Processor):
     stage = CONSTRAINTS
     requires = (Fluid, RigidBodies, Position, Velocity, Kernel, Material, Gravity, Domain)
 
+    def at_rest(self, speed):
+        """Whether the bodies move is body_integrate's to say (systems/sleep.py)."""
+        return True
+
     def process(self, dt):
         for _, (fluid, bodies, pos, vel, kernel, material, gravity, domain) in \
                 esper.get_components(*self.requires):

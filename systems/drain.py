@@ -38,6 +38,12 @@ class DrainParticles(esper.Processor):
         sim.attach(drain)
         return drain
 
+    def at_rest(self, speed):
+        """No water in any drain (systems/sleep.py)."""
+        return not any(np.all((pos.data[:fluid.count] >= drain.lo)
+                              & (pos.data[:fluid.count] <= drain.hi), axis=1).any()
+                       for _, (fluid, drain, pos) in esper.get_components(*self.requires))
+
     def process(self, dt):
         for ent, (fluid, drain, pos) in esper.get_components(*self.requires):
             n = fluid.count

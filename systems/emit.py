@@ -89,6 +89,10 @@ class Emit(esper.Processor):
         sim.detach(Emitter)
         sim.component(StepControl).source_speed = 0.0
 
+    def at_rest(self, speed):
+        """No nozzle is on (systems/sleep.py)."""
+        return not any(e.on for _, (_, e, _) in esper.get_components(*self.requires))
+
     def process(self, dt):
         for ent, (_fluid, emitter, kernel) in esper.get_components(*self.requires):
             if not emitter.on or dt <= 0.0:

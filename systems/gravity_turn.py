@@ -33,6 +33,10 @@ class GravityTurn(esper.Processor):
         if turn != 0.0:
             sim.attach(GravityTurnRate(turn))
 
+    def at_rest(self, speed):
+        """Gravity does not turn (systems/sleep.py)."""
+        return all(t.rate == 0.0 for _, (_, _, t) in esper.get_components(*self.requires))
+
     def process(self, dt):
         for _, (_, gravity, turning) in esper.get_components(*self.requires):
             c, s = math.cos(turning.rate * dt), math.sin(turning.rate * dt)

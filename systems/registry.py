@@ -39,6 +39,7 @@ MODULES = (
     "body_film",
     "obstacle",
     "surface_tension",
+    "sleep",
     "impulse",
     "blast",
     "trigger",

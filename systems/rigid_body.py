@@ -192,6 +192,16 @@ class BodyIntegrate(esper.Processor):
     stage = CONSTRAINTS
     requires = (Fluid, RigidBodies, BoundaryParticles, CellGrid, Domain, Gravity)
 
+    def at_rest(self, speed):
+        """No body moves faster than ``speed`` (|v| + |ω| R), none is driven or pushed by
+        the game, and none belongs to another physics engine (systems/sleep.py)."""
+        for _, (_, bodies, *_) in esper.get_components(*self.requires):
+            if bodies.count and (bodies.max_speed >= speed or np.any(bodies.external != 0)
+                                 or np.any(bodies.applied_force) or np.any(bodies.applied_torque)
+                                 or np.any(bodies.impulse) or np.any(bodies.angular_impulse)):
+                return False
+        return True
+
     def process(self, dt):
         for _, (_, bodies, boundary, grid, domain, gravity) in esper.get_components(*self.requires):
             if bodies.count == 0 or dt <= 0.0:

@@ -6,6 +6,7 @@ push: aᵢ += s·w·(v_stirrer − vᵢ); attract: aᵢ += w·(s²·(x_stirrer �
 """
 import esper
 import numba
+import numpy as np
 
 from systems.core.components import Acceleration, Fluid, Position, Stirrer, Velocity
 from systems.core.kernels import FASTMATH
@@ -27,6 +28,15 @@ class Stir(esper.Processor):
         sim.stop_stirring()
     requires = (Stirrer,)
     fluid = (Fluid, Position, Velocity, Acceleration)
+
+    def at_rest(self, speed):
+        """No water within any stirrer's reach (systems/sleep.py)."""
+        for _, stirrer in esper.get_component(Stirrer):
+            for _, (fluid, pos, _, _) in esper.get_components(*self.fluid):
+                d = pos.data[:fluid.count] - stirrer.position
+                if np.any(np.einsum("ij,ij->i", d, d) < stirrer.radius ** 2):
+                    return False
+        return True
 
     def process(self, dt):
         for _, stirrer in esper.get_component(Stirrer):

@@ -71,6 +71,7 @@ EFFECT_TABLES = {
     "blast": dict(centre=[0.25, 0.25], radius=0.3, strength=2.0),
     "trigger": dict(region={"lo": [0.0, 0.0], "hi": [0.5, 0.5]}, threshold=0.01),
     "splash": dict(speed=0.5),
+    "sleep": dict(speed=0.05, after=0.5),
 }
 
 
@@ -244,6 +245,28 @@ def test_obstacles_remove_the_fluid_they_cover_and_the_water_flows_around():
     for _ in range(90):
         sim.step(1 / 60)
     assert sim.positions[:, 0].max() > 1.8          # past the rock (centre 1.5, radius 0.2)
+
+
+@pytest.mark.parametrize("shape", [dict(shape="circle", centre=(0.5, 0.15), radius=0.1),
+                                   dict(shape="box", lo=(0.4, 0.0), hi=(0.6, 0.2)),
+                                   dict(shape="polygon", points=[(0.4, 0.0), (0.6, 0.0), (0.5, 0.25)])])
+def test_obstacles_keep_a_float32_body_out_as_they_keep_a_float64_one(shape):
+    """The game pool is float32: its obstacles compile, and the water stays out of them."""
+    from systems.obstacle import Obstacles, signed_distances
+    sims = {}
+    for dtype in ("float32", "float64"):
+        sim = Simulation(dim=2, domain=(1.0, 0.6), spacing=0.025, solver="pbf", dtype=dtype)
+        sim.add_block((0.0, 0.0), (0.3, 0.4))
+        sim.add_effect("obstacle", **shape)
+        for _ in range(30):
+            sim.step(1 / 60)
+        obstacles = sim.components_of(Obstacles)
+        d = np.empty(sim.count)
+        signed_distances(sim.positions.astype(np.float64), sim.count, obstacles.kinds,
+                         obstacles.params, obstacles.first, obstacles.last, obstacles.vertices, d)
+        assert d.min() >= -0.1 * sim.spacing, dtype
+        sims[dtype] = sim
+    assert sims["float32"].positions[:, 0].max() > 0.65      # it flowed past
 
 
 def test_bad_obstacles_are_refused():

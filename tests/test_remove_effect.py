@@ -21,6 +21,7 @@ KEPT = {
     "trigger": dict(region=Box((0.0, 0.0), (0.4, 0.4)), threshold=0.01),
     "sweep": dict(points=[(0.3, 0.3), (0.9, 0.3)], speed=1.0, radius=0.15),
     "stir": dict(position=(0.6, 0.3)),
+    "sleep": {},
 }
 
 
