@@ -86,6 +86,8 @@ def parse_args(argv=None):
     p.add_argument("--preset", default="fast", help="with --budget: the pool's preset")
     p.add_argument("--warm-up", action="store_true", help="the 20k pool after engine.warm_up")
     p.add_argument("--lists", action="store_true", help="lasting neighbour lists against none")
+    p.add_argument("--sleep", action="store_true",
+                   help="the game pool stirred, then asleep (systems/sleep.py)")
     p.add_argument("--rows", default=None,
                    help="with --drops: the table's rows to run, by number, e.g. 1,4 or 1-3,11 "
                    "(default: all 13, 10-15 min on the 2-core machine unshared; 1-11 about 2 min;"
@@ -356,6 +358,10 @@ def main(argv=None):
     if args.budget is not None:
         from demo.bench_budget import print_rows, run as budget_rows
         return print_rows(budget_rows(args.particles, args.budget, args.preset, 5 * args.frames))
+    if args.sleep:
+        from demo.bench_sleep import print_rows as print_sleep, run as sleep_rows
+        result = sleep_rows(args.particles)
+        return print(json.dumps(result)) if args.json else print_sleep(result)
     if args.lists:
         from demo.bench_lists import run as list_rows
         count = args.particles if any(a.startswith("--particles") for a in argv) else 5000

@@ -29,6 +29,7 @@ def cases(width, height, s):
         ("obstacle (a rock on the floor)", "obstacle", dict(shape="circle", centre=(0.5 * width, 0.0),
                                                             radius=0.25 * height)),
         ("surface tension (water's σ)", "surface_tension", dict(sigma=0.0728)),
+        ("sleep (settles, then sleeps)", "sleep", {}),
     ]
 
 
