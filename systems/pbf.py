@@ -241,13 +241,13 @@ class PBFConstraints(esper.Processor):
             args = (masses, n, nbrs.index, nbrs.count, walls, h, kernel.density_code,
                     kernel.density_constant, kernel.spiky_grad, material.rest_density)
             tables = None
-            passes = PAIR_PASSES[pos.data.shape[1]]
+            passes = PAIR_PASSES[pos.data.shape[1], stored]
             lambdas, corrections = passes.lambdas, passes.corrections
             if phase is not None:
                 args = args + (phases, phase.rest_density)
                 tables = (phases, phase.rest_density)
                 lambdas, corrections = passes.lambdas_phases, passes.corrections_phases
-            args = args + (w_dq, s.tensile_k / s.stiffness_scale, stored,
+            args = args + (w_dq, s.tensile_k / s.stiffness_scale,
                            (pairs.start, pairs.values), (wall_pairs.start, wall_pairs.values))
             t1 = time.perf_counter()
             s.record("pbf: predict + grid on x*", "grid", t1 - t0, n)

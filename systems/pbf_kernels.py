@@ -102,24 +102,25 @@ def move(x, i, ax, ay, az, limit2, lo, hi, out, omega, dim):
 
 
 class PairPasses(NamedTuple):
-    """PBF's pair passes compiled for one dimension."""
+    """PBF's pair passes compiled for one dimension, with or without pair data."""
     lambdas: object
     corrections: object
     lambdas_phases: object
     corrections_phases: object
 
 
-def _pair_passes(DIM):
-    """The pair passes with the dimension a compile-time constant (``DIM``, frozen into each
-    kernel; numba's cache keys on it): 2D compiles no z term and no 3D branch. With the
-    dimension read from the arrays' shape, the λ pass read 91 ns a particle, with it constant
-    82 (stirred 20k pool, float32, same bits)."""
+def _pair_passes(DIM, STORED):
+    """The pair passes with the dimension and the use of pair data compile-time constants
+    (``DIM``, ``STORED``, frozen into each kernel; numba's cache keys on them): 2D compiles no
+    z term and no 3D branch, and a body compiles only the passes of its own ``pair_data``
+    setting. With the dimension read from the arrays' shape, the λ pass read 91 ns a
+    particle, with it constant 82 (stirred 20k pool, float32, same bits)."""
     @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
     def constraint_lambdas(x, mass, n, index, count, walls, h, code, c_density, c_grad, rest_density,
-                           w_dq, tensile_k, stored, pairs, b_pairs, eps, lam, lam_sum, rho_star,
-                           first):
+                           w_dq, tensile_k, pairs, b_pairs, eps, lam, lam_sum, rho_star, first):
         h2 = h * h
         dim = DIM
+        stored = STORED
         inv_rho0 = 1.0 / rest_density
         for i in numba.prange(n):
             # density and constraint gradients in one pass over the lists: using the Density
@@ -150,11 +151,12 @@ def _pair_passes(DIM):
 
     @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
     def apply_corrections(x, mass, n, index, count, walls, h, code, c_density, c_grad, rest_density,
-                          w_dq, tensile_k, stored, pairs, b_pairs, lam, lo, hi, cap, omega, out):
+                          w_dq, tensile_k, pairs, b_pairs, lam, lo, hi, cap, omega, out):
         """outᵢ = x*ᵢ + Δxᵢ. Jacobi: every Δx from the same x*, so the moved rows go to another
         array (``out``), one loop, nothing allocated."""
         h2 = h * h
         dim = DIM
+        stored = STORED
         inv_rho0 = 1.0 / rest_density
         limit2 = cap * cap
         for i in numba.prange(n):
@@ -175,12 +177,13 @@ def _pair_passes(DIM):
 
     @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
     def constraint_lambdas_phases(x, mass, n, index, count, walls, h, code, c_density, c_grad,
-                                  rest_body, phase, rest_density, w_dq, tensile_k, stored, pairs,
-                                  b_pairs, eps, lam, lam_sum, rho_star, first):
+                                  rest_body, phase, rest_density, w_dq, tensile_k, pairs, b_pairs,
+                                  eps, lam, lam_sum, rho_star, first):
         """λᵢ of a body of several materials (systems/pbf.py's docstring); ``rest_body`` is ρ0 of
         the body's own material, ``phase`` the sorted rows' materials."""
         h2 = h * h
         dim = DIM
+        stored = STORED
         for i in numba.prange(n):
             r0 = rest_density[phase[i]]
             volume = mass[i] / r0
@@ -213,12 +216,13 @@ def _pair_passes(DIM):
 
     @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
     def apply_corrections_phases(x, mass, n, index, count, walls, h, code, c_density, c_grad,
-                                 rest_body, phase, rest_density, w_dq, tensile_k, stored, pairs,
-                                 b_pairs, lam, lo, hi, cap, omega, out):
+                                 rest_body, phase, rest_density, w_dq, tensile_k, pairs, b_pairs,
+                                 lam, lo, hi, cap, omega, out):
         """outᵢ = x*ᵢ + Δxᵢ of a body of several materials (systems/pbf.py's docstring); Jacobi, as
         ``apply_corrections``."""
         h2 = h * h
         dim = DIM
+        stored = STORED
         limit2 = cap * cap
         for i in numba.prange(n):
             r0 = rest_density[phase[i]]
@@ -243,4 +247,5 @@ def _pair_passes(DIM):
                       apply_corrections_phases)
 
 
-PAIR_PASSES = {dim: _pair_passes(dim) for dim in (2, 3)}
+# (dimension, pair data) -> the passes; each compiles on its first call only
+PAIR_PASSES = {(dim, stored): _pair_passes(dim, stored) for dim in (2, 3) for stored in (False, True)}
