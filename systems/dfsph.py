@@ -183,7 +183,7 @@ class DFSPHDivergence(esper.Processor):
                     boundary.volume, bnbrs.index, bnbrs.count, kernel.h, kernel.spiky_grad,
                     *pairs, material.rest_density)
             t0 = time.perf_counter()
-            passes = PAIR_PASSES[pos.data.shape[1]]
+            passes = PAIR_PASSES[pos.data.shape[1], pairs[0]]
             if phases is None:
                 passes.factors(*args, rho.data, s.factor)
             else:
@@ -267,7 +267,7 @@ def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_gr
     iteration pass's wall time (benchmarks)."""
     moving = boundary_velocity is not None
     b_vel = boundary_velocity if moving else b_pos[:0]
-    passes = PAIR_PASSES[pos.shape[1]]
+    passes = PAIR_PASSES[pos.shape[1], stored]
     source, correct = passes.source, passes.correct
     args = (pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad, stored,
             pairs, b_pairs, rest_density, rho)

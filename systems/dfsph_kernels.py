@@ -96,14 +96,17 @@ class DfsphPasses(NamedTuple):
     correct_phases: object
 
 
-def _pair_passes(DIM):
-    """The pair passes with the dimension a compile-time constant (``DIM``, frozen into each
-    kernel; numba's cache keys on it), as PBF's (systems/pbf_kernels.py): 2D compiles no z
-    term and no 3D branch."""
+def _pair_passes(DIM, STORED):
+    """The pair passes with the dimension and the use of pair data compile-time constants
+    (``DIM``, ``STORED``, frozen into each kernel; numba's cache keys on them), as PBF's
+    (systems/pbf_kernels.py): 2D compiles no z term and no 3D branch, and a solve compiles
+    only the passes of the pair data it has. The kernels keep their ``stored`` argument (the
+    solve's signature), which must be the ``STORED`` their set was picked by."""
     @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
     def compute_factors(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad,
                         stored, pairs, b_pairs, rest_density, rho, factor):
         dim = DIM
+        stored = STORED      # the caller's flag, which picked this kernel set
         for i in numba.prange(n):
             sx = 0.0
             sy = 0.0
@@ -136,6 +139,7 @@ def _pair_passes(DIM):
         Also coefᵢ = κᵢ/ρᵢ, the per-particle factor of the correction pass's pair weights: worked
         out once per particle here instead of once per pair there."""
         dim = DIM
+        stored = STORED      # the caller's flag, which picked this kernel set
         for i in numba.prange(n):
             div = 0.0
             base = pairs[0][i] if stored else 0
@@ -157,6 +161,7 @@ def _pair_passes(DIM):
         """vᵢ −= dt [Σⱼ mⱼ (κᵢ/ρᵢ + κⱼ/ρⱼ) ∇Wᵢⱼ + Σ_b ρ0 V_b κᵢ/ρᵢ ∇Wᵢ_b], κ/ρ read from ``coef``.
         Gather form: reads κ, writes only row i (velocities of neighbours are not read)."""
         dim = DIM
+        stored = STORED      # the caller's flag, which picked this kernel set
         for i in numba.prange(n):
             ki = coef[i]
             ax = 0.0
@@ -181,6 +186,7 @@ def _pair_passes(DIM):
                                c_grad, stored, pairs, b_pairs, phase, rest_density, rho, factor):
         """αᵢ of a body of several materials (systems/dfsph.py's docstring)."""
         dim = DIM
+        stored = STORED      # the caller's flag, which picked this kernel set
         for i in numba.prange(n):
             m = mass[i]
             sx = 0.0
@@ -213,6 +219,7 @@ def _pair_passes(DIM):
         """``_source`` of a body of several materials: ρ0ᵢ per particle, Dρᵢ/Dt with mᵢ, and
         ``max_rate`` per unit of rest density; coefᵢ = tᵢ = κᵢ mᵢ²/ρᵢ."""
         dim = DIM
+        stored = STORED      # the caller's flag, which picked this kernel set
         for i in numba.prange(n):
             div = 0.0
             base = pairs[0][i] if stored else 0
@@ -235,6 +242,7 @@ def _pair_passes(DIM):
         """vᵢ −= dt [(1/mᵢ) Σⱼ (tᵢ + tⱼ) ∇Wᵢⱼ + ρ0ᵢ κᵢ/ρᵢ Σ_b V_b ∇Wᵢ_b], tᵢ = κᵢ mᵢ²/ρᵢ (Solenthaler &
         Pajarola's pressure force), tᵢ read from ``coef``. Gather form, as ``_correct``."""
         dim = DIM
+        stored = STORED      # the caller's flag, which picked this kernel set
         for i in numba.prange(n):
             m = mass[i]
             t_i = coef[i]
@@ -261,4 +269,5 @@ def _pair_passes(DIM):
                        _source_phases, _correct_phases)
 
 
-PAIR_PASSES = {dim: _pair_passes(dim) for dim in (2, 3)}
+# (dimension, pair data) -> the passes; each compiles on its first call only
+PAIR_PASSES = {(dim, stored): _pair_passes(dim, stored) for dim in (2, 3) for stored in (False, True)}

@@ -95,7 +95,7 @@ def test_the_factor_pass_keeps_every_pairs_gradient_in_list_order():
     fluid.fit(nbrs.count, n, 2, np.float64)
     walls.fit(bnbrs.count, n, 2, np.float64)
     c_grad = 30.0 / (np.pi * h ** 5)
-    PAIR_PASSES[pos.shape[1]].factors(pos, mass, n, nbrs.index, nbrs.count, boundary.position, boundary.volume,
+    PAIR_PASSES[pos.shape[1], True].factors(pos, mass, n, nbrs.index, nbrs.count, boundary.position, boundary.volume,
                     bnbrs.index, bnbrs.count, h, c_grad, True, (fluid.start, fluid.values),
                     (walls.start, walls.values), 1000.0, np.full(n, 1000.0), np.zeros(n))
 
