@@ -72,14 +72,34 @@ def sort_by_cell(pos, n, origin, inv_cell, dims, start, fill, cell, order):
     counting_sort(n, cell, start, fill, order)
 
 
-@numba.njit(parallel=True, cache=True)
+def words(a):
+    """``a`` (C-contiguous, any dtype whose rows are whole 32-bit words) as (rows, words)
+    uint32: the same memory, so a copy of words is a copy of the values, bit for bit."""
+    width = 1
+    for size in a.shape[1:]:
+        width *= size
+    return a.reshape(a.shape[0], width).view(np.uint32)
+
+
 def gather_rows(src, order, n, dst):
-    """dst[k] = src[order[k]] for k < n (a gather: each row written once, no races). Element by
-    element: a row assignment would compile numba's shape checks and their error strings,
-    seconds of a cold start."""
-    width = src.size // max(src.shape[0], 1)        # 1 for a 1D array; no -1 (0 rows)
-    a = src.reshape(src.shape[0], width)
-    b = dst.reshape(dst.shape[0], width)
+    """dst[k] = src[order[k]] for k < n (a gather: each row written once, no races). Copied as
+    32-bit words, so one compiled kernel serves every per-particle array (positions,
+    masses, ids, ...): a kernel per dtype and shape cost about half a second each of a cold
+    start."""
+    _gather_words(words(src), order, n, words(dst))
+
+
+def scatter_rows(src, order, n, dst):
+    """dst[order[k]] = src[k] for k < n: undoes gather_rows (a permutation, so every row is
+    written exactly once: no races)."""
+    _scatter_words(words(src), order, n, words(dst))
+
+
+@numba.njit(parallel=True, cache=True)
+def _gather_words(a, order, n, b):
+    """Element by element: a row assignment would compile numba's shape checks and their
+    error strings, seconds of a cold start."""
+    width = a.shape[1]
     for k in numba.prange(n):
         i = numba.uint32(order[k])       # unsigned: no wraparound (``neighbour``)
         for d in range(width):
@@ -87,12 +107,8 @@ def gather_rows(src, order, n, dst):
 
 
 @numba.njit(parallel=True, cache=True)
-def scatter_rows(src, order, n, dst):
-    """dst[order[k]] = src[k] for k < n: undoes gather_rows (a permutation, so every row is
-    written exactly once: no races)."""
-    width = src.size // max(src.shape[0], 1)        # 1 for a 1D array; no -1 (0 rows)
-    a = src.reshape(src.shape[0], width)
-    b = dst.reshape(dst.shape[0], width)
+def _scatter_words(a, order, n, b):
+    width = a.shape[1]
     for k in numba.prange(n):
         i = numba.uint32(order[k])
         for d in range(width):
