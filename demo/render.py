@@ -208,7 +208,9 @@ def splat(pos, vel, to_cells, radius, weight, field, total, threshold, active, d
                         wq = weight * q * q
                         f[0, cy, cx] += wq
                         f[1, cy, cx] += wq * speed
-    for cy in numba.prange(by0, by1 + 1):
+    # the sum and the mask run serial: as parallel loops they cost 1.3 s of a cold compile
+    # and no frame time (tens of µs at 1280x720, about a thread wake-up)
+    for cy in range(by0, by1 + 1):
         for cx in range(bx0, bx1 + 1):
             a = 0.0
             b = 0.0
@@ -218,7 +220,7 @@ def splat(pos, vel, to_cells, radius, weight, field, total, threshold, active, d
             total[0, cy, cx] = a
             total[1, cy, cx] = b
     low = threshold * (1.0 - EDGE_BAND)        # the bicubic outline may reach past the corners
-    for cy in numba.prange(by0, by1):
+    for cy in range(by0, by1):
         for cx in range(bx0, bx1):
             m = max(max(total[0, cy, cx], total[0, cy, cx + 1]),
                     max(total[0, cy + 1, cx], total[0, cy + 1, cx + 1]))
