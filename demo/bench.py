@@ -86,8 +86,7 @@ def parse_args(argv=None):
     p.add_argument("--preset", default="fast", help="with --budget: the pool's preset")
     p.add_argument("--warm-up", action="store_true", help="the 20k pool after engine.warm_up")
     p.add_argument("--lists", action="store_true", help="lasting neighbour lists against none")
-    p.add_argument("--sleep", action="store_true",
-                   help="the game pool stirred, then asleep (systems/sleep.py)")
+    p.add_argument("--sleep", action="store_true", help="the game pool stirred, then asleep")
     p.add_argument("--rows", default=None,
                    help="with --drops: the table's rows to run, by number, e.g. 1,4 or 1-3,11 "
                    "(default: all 13, 10-15 min on the 2-core machine unshared; 1-11 about 2 min;"
@@ -324,13 +323,8 @@ def main(argv=None):
         sys.exit(subprocess.call([sys.executable, "-m", "demo.bench", *argv], env=env))
     if args.targets:
         from demo.bench_targets import print_targets, run_targets
-        frames = args.frames if "--frames" in argv else 600
-        result = run_targets(args.quick, frames, args.probe)
-        if args.json:
-            print(json.dumps(result))
-        else:
-            print_targets(result)
-        return
+        result = run_targets(args.quick, args.frames if "--frames" in argv else 600, args.probe)
+        return _json(args, result) if args.json else print_targets(result)
     if args.effects:
         from demo.bench_effects import coupling_rows, effects_table, print_coupling, print_table
         particles = args.particles if "--particles" in argv else 5000
@@ -361,7 +355,7 @@ def main(argv=None):
     if args.sleep:
         from demo.bench_sleep import print_rows as print_sleep, run as sleep_rows
         result = sleep_rows(args.particles)
-        return print(json.dumps(result)) if args.json else print_sleep(result)
+        return _json(args, result) if args.json else print_sleep(result)
     if args.lists:
         from demo.bench_lists import run as list_rows
         count = args.particles if any(a.startswith("--particles") for a in argv) else 5000
@@ -380,9 +374,7 @@ def main(argv=None):
         except ValueError as error:
             sys.exit(str(error))
         rows, compile_s, total = drops_table(numbers, out=None if args.json else _print_now)
-        if args.json:
-            print(json.dumps(dict(rows=rows, compile_s=compile_s, total_s=total)))
-        return
+        return _json(args, dict(rows=rows, compile_s=compile_s, total_s=total))
     if args.render:
         result = run_render(args, argv)
         if not args.json:

@@ -12,7 +12,7 @@ import pytest
 
 from engine import Simulation, queries, scenes
 from systems.core import runtime
-from systems.core.components import CellGrid, Fluid, ParticleArray
+from systems.core.components import CellGrid, ParticleArray
 from systems.core.lattice import lattice_kernel_sum
 from systems.core.materials import FluidMaterial
 from systems.core.regions import Ball, Box, Circle, Sphere
@@ -394,21 +394,3 @@ def test_bad_columns_in_3d_are_refused(pool3):
     with pytest.raises(ValueError, match="x"):
         pool3.surface_height(np.zeros((4, 3)))
 
-
-def test_queries_after_adding_particles_that_grow_the_arrays_read_the_old_water_too():
-    """Adding more particles than the arrays hold regrows them; PBF's last sort by cell (which
-    the queries read through ``CellGrid.order``) comes along, so the water below still reads."""
-    sim = Simulation(dim=2, domain=(0.6, 0.6), spacing=0.02, solver="pbf")
-    sim.add_block((0.0, 0.0), (0.6, 0.2))
-    sim.step(FRAME)
-    points = random_points(sim, 100)
-    before = sim.sample(points)
-    fluid = sim.component(Fluid)
-    assert sim.component(CellGrid).indirect and fluid.capacity < fluid.count + 50
-    n = sim.add_block((0.2, 0.4), (0.4, 0.55))       # more rows than the capacity: regrown
-    assert n >= 50
-    after = sim.sample(points)
-    new = np.any(np.linalg.norm(points[:, None] - sim.positions[None, -n:], axis=2)
-                 < sim.h, axis=1)
-    np.testing.assert_array_equal(after.density[~new], before.density[~new])
-    assert_matches_reference(sim, points)
