@@ -110,9 +110,7 @@ class BodyPushOut(esper.Processor):
     stage = CONSTRAINTS
     requires = (Fluid, RigidBodies, Position, Velocity, Mass, Kernel)
 
-    def at_rest(self, speed):
-        """Whether the bodies move is body_integrate's to say (systems/sleep.py)."""
-        return True
+    at_rest = True      # whether the bodies move is body_integrate's to say (systems/sleep.py)
 
     def process(self, dt):
         for _, (fluid, bodies, pos, vel, mass, kernel) in esper.get_components(*self.requires):

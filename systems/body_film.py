@@ -49,9 +49,7 @@ class BodyFilmDrain(esper.Processor):
     stage = CONSTRAINTS
     requires = (Fluid, RigidBodies, Position, Velocity, Kernel, Material, Gravity, Domain)
 
-    def at_rest(self, speed):
-        """Whether the bodies move is body_integrate's to say (systems/sleep.py)."""
-        return True
+    at_rest = True      # whether the bodies move is body_integrate's to say (systems/sleep.py)
 
     def process(self, dt):
         for _, (fluid, bodies, pos, vel, kernel, material, gravity, domain) in \

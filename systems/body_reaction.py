@@ -20,9 +20,7 @@ class BodyReaction(esper.Processor):
     stage = CONSTRAINTS
     requires = COUPLED + (Pressure,)
 
-    def at_rest(self, speed):
-        """Whether the bodies move is body_integrate's to say (systems/sleep.py)."""
-        return True
+    at_rest = True      # whether the bodies move is body_integrate's to say (systems/sleep.py)
 
     def process(self, dt):
         for ent, (fluid, bodies, pos, vel, mass, rho, kernel, material, boundary, bnbrs,

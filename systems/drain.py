@@ -40,8 +40,7 @@ class DrainParticles(esper.Processor):
 
     def at_rest(self, speed):
         """No water in any drain (systems/sleep.py)."""
-        return not any(np.all((pos.data[:fluid.count] >= drain.lo)
-                              & (pos.data[:fluid.count] <= drain.hi), axis=1).any()
+        return not any(inside(drain, pos.data[:fluid.count]).any()
                        for _, (fluid, drain, pos) in esper.get_components(*self.requires))
 
     def process(self, dt):
@@ -49,7 +48,11 @@ class DrainParticles(esper.Processor):
             n = fluid.count
             if n == 0:
                 continue
-            x = pos.data[:n]
-            inside = np.all((x >= drain.lo) & (x <= drain.hi), axis=1)
-            if inside.any():
-                drain.removed += particles.remove(esper.components_for_entity(ent), ~inside)
+            within = inside(drain, pos.data[:n])
+            if within.any():
+                drain.removed += particles.remove(esper.components_for_entity(ent), ~within)
+
+
+def inside(drain, x):
+    """Which rows of ``x`` lie in the drain's box (faces included)."""
+    return np.all((x >= drain.lo) & (x <= drain.hi), axis=1)

@@ -140,10 +140,7 @@ class ObstacleCollision(esper.Processor):
             sim.remove_boundary(k)
         sim.detach(Obstacles)
 
-    def at_rest(self, speed):
-        """Still obstacles keep resting water where it is (their motion is
-        obstacle_motion's; systems/sleep.py)."""
-        return True
+    at_rest = True      # still obstacles keep resting water; motion is obstacle_motion's
 
     def process(self, dt):
         for _, (fluid, obs, pos, vel) in esper.get_components(*self.requires):

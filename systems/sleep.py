@@ -107,13 +107,14 @@ class SettleWater(esper.Processor):
 
 def at_rest(system, speed: float) -> bool:
     """Would ``system``, run now, leave water slower than ``speed`` m/s alone? A system says
-    so with an ``at_rest(speed)`` method; without one, the water's own dynamics and the
+    so with an ``at_rest(speed)`` method, or ``at_rest = True`` when it never moves water at
+    rest; without either, the water's own dynamics and the
     forces (no stage, FORCES) and what runs once a frame (FRAME) are at rest, and whatever
     adds, removes, moves or pushes (SOURCES, CONSTRAINTS) is not: a new effect keeps the water
     awake until it says otherwise."""
     check = getattr(system, "at_rest", None)
     if check is not None:
-        return bool(check(speed))
+        return bool(check(speed) if callable(check) else check)
     return getattr(system, "stage", None) not in (SOURCES, CONSTRAINTS)
 
 
