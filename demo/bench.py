@@ -15,6 +15,7 @@ Modes (one per run):
     python -m demo.bench --budget MS             # a frame budget on the pool (bench_budget.py)
     python -m demo.bench --warm-up               # first step after engine.warm_up, cold cache
     python -m demo.bench --lists                 # lasting neighbour lists (bench_lists.py)
+    python -m demo.bench --one-search            # PBF's one search a substep (bench_passes.py)
 
 Kernel compilation (or the numba cache load) happens in a warm-up run on a small scene first
 and is reported as ``compile_s``, excluded from every other figure.
@@ -58,24 +59,21 @@ def parse_args(argv=None):
                    "the dam break, fast preset, after 30 frames unless --scene, --solver or "
                    "--frames say otherwise)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    p.add_argument("--targets", action="store_true",
-                   help="the six speed figures of the game-scale pool (demo/bench_targets.py)")
+    p.add_argument("--targets", action="store_true", help="the six speed figures of the "
+                   "game-scale pool (demo/bench_targets.py)")
     p.add_argument("--quick", action="store_true", help="with --targets: small sizes only")
-    p.add_argument("--effects", action="store_true",
-                   help="time a base scene and each effect added to it (demo/bench_effects.py;"
-                   " --particles defaults to 5000 there)")
-    p.add_argument("--drops", action="store_true",
-                   help="the surface-tension drop periods beside Lamb's, 2D and 3D "
-                   "(demo/bench_drops.py)")
+    p.add_argument("--effects", action="store_true", help="time a base scene and each effect "
+                   "added to it (demo/bench_effects.py; --particles defaults to 5000 there)")
+    p.add_argument("--drops", action="store_true", help="the surface-tension drop periods "
+                   "beside Lamb's, 2D and 3D (demo/bench_drops.py)")
     p.add_argument("--snapshot", action="store_true",
                    help="what snapshot, restore, save and load cost at 20,000 and 100,000 "
                    "particles (demo/bench_snapshot.py)")
     p.add_argument("--pair-passes", action="store_true",
                    help="DFSPH's passes over stored pair data beside the cached-pass probe "
                    "(demo/bench_passes.py; 20,000 particles, 5 alternated runs, ~2 min)")
-    p.add_argument("--dfsph-iterations", action="store_true",
-                   help="DFSPH's warm start and minimum iterations against wall time on the "
-                   "20,000-particle dam break (demo/bench_passes.py; ~2 min)")
+    p.add_argument("--dfsph-iterations", action="store_true", help="DFSPH's warm start and "
+                   "minimum iterations, 20,000-particle dam break (bench_passes.py; ~2 min)")
     p.add_argument("--pbf-iterations", action="store_true",
                    help="PBF's compression against iterations and Chebyshev ρ on the stirred "
                    "pool (demo/bench_passes.py; --particles, default here 5,000; ~1 min)")
@@ -86,6 +84,7 @@ def parse_args(argv=None):
     p.add_argument("--preset", default="fast", help="with --budget: the pool's preset")
     p.add_argument("--warm-up", action="store_true", help="the 20k pool after engine.warm_up")
     p.add_argument("--lists", action="store_true", help="lasting neighbour lists against none")
+    p.add_argument("--one-search", action="store_true", help="the pool, PBF's one search or not")
     p.add_argument("--sleep", action="store_true", help="the game pool stirred, then asleep")
     p.add_argument("--rows", default=None,
                    help="with --drops: the table's rows to run, by number, e.g. 1,4 or 1-3,11 "
@@ -345,10 +344,14 @@ def main(argv=None):
     if args.dfsph_iterations:
         from demo.bench_passes import dfsph_iterations
         return _json(args, dfsph_iterations(out=(lambda line: None) if args.json else _print_now))
+    quiet = (lambda line: None) if args.json else _print_now
     if args.pbf_iterations:
         from demo.bench_passes import pbf_iterations
         count = args.particles if any(a.startswith("--particles") for a in argv) else 5000
-        return _json(args, pbf_iterations(count, out=(lambda line: None) if args.json else _print_now))
+        return _json(args, pbf_iterations(count, out=quiet))
+    if args.one_search:
+        from demo.bench_passes import one_search
+        return _json(args, one_search(args.particles, 5 * args.frames, out=quiet))
     if args.budget is not None:
         from demo.bench_budget import print_rows, run as budget_rows
         return print_rows(budget_rows(args.particles, args.budget, args.preset, 5 * args.frames))
@@ -365,7 +368,6 @@ def main(argv=None):
         return print_warm_up(warm_up_rows())
     if args.bodies:
         from demo.bench_bodies import run as bodies_table, run_3d
-        quiet = (lambda line: None) if args.json else _print_now
         return _json(args, bodies_table(out=quiet) + run_3d(out=quiet))
     if args.drops:
         from demo.bench_drops import drops_table, parse_rows

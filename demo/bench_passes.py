@@ -175,3 +175,51 @@ def probe_ratios(rows, probe):
             if name.endswith(suffix):
                 out[name] = row["ns_per_particle"] / probe[key]
     return out
+
+
+def one_search(particles=20000, frames=300, warm=30, out=print):
+    """``--one-search``: the stirred pool (fast preset) with PBF's one search a substep and
+    with a grid of its own each substep, stepped alternately in one process; ms of simulation
+    a frame (median) and ns per particle per substep from it, the systems' shares (their
+    means over the frames, in ns per particle per substep), the mean compression
+    (a density pass of its own every 10th frame, outside the timing)."""
+    from engine import measures, presets, scenes
+    fast = presets.PRESETS["fast"]["solver_options"]
+    sims = {flag: scenes.build("pool", particles=particles, preset="fast",
+                               solver_options=dict(fast, one_search=flag))
+            for flag in (False, True)}
+    ms = {flag: [] for flag in sims}
+    shares = {flag: {} for flag in sims}
+    errors = {flag: [] for flag in sims}
+    substeps = dict.fromkeys(sims, 0)
+    for k in range(warm + frames):
+        for flag, sim in sims.items():
+            t0 = time.perf_counter()
+            info = sim.step(1 / 60)
+            seconds = time.perf_counter() - t0
+            if k < warm:
+                continue
+            ms[flag].append(1e3 * seconds)
+            substeps[flag] += info.substeps
+            for name, t in sim.timings.items():
+                shares[flag][name] = shares[flag].get(name, 0.0) + t
+            if k % 10 == 0:
+                errors[flag].append(measures.compression_pct(measures.densities_now(sim),
+                                                             sim.rest_density)[0])
+    rows = []
+    for flag, sim in sims.items():
+        per = 1e6 / (substeps[flag] * sim.count)      # ms summed → ns per particle-substep
+        median = statistics.median(ms[flag])
+        rows.append(dict(one_search=flag, particles=sim.count, frames=frames, sim_ms=median,
+                         substeps_per_frame=substeps[flag] / frames,
+                         ns_per_particle=1e6 * median * frames / (substeps[flag] * sim.count),
+                         systems_ns={n: per * t for n, t in shares[flag].items()},
+                         compression_pct=statistics.mean(errors[flag])))
+        r = rows[-1]
+        out(f"one_search={flag}: {r['particles']} particles, {r['sim_ms']:.2f} ms a frame "
+            f"(median of {frames}), {r['substeps_per_frame']:.2f} substeps, "
+            f"{r['ns_per_particle']:.0f} ns/particle/substep, mean compression "
+            f"{r['compression_pct']:.3f} %")
+        out("    " + ", ".join(f"{n} {v:.1f}" for n, v in r["systems_ns"].items()))
+    out(f"one search / own grid: {rows[1]['sim_ms'] / rows[0]['sim_ms']:.3f} of the frame")
+    return rows

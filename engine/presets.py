@@ -7,8 +7,9 @@ knob passed as well overrides the preset's. ``python -m demo.accuracy`` measures
 preset     solver  settings                                    for
 =========  ======  ==========================================  ===========================
 fast       pbf     3 Jacobi iterations, Chebyshev ρ 0.8,       game water: cheapest stable
-                   relaxation 0.15, substeps ≤ 1/120 s,
-                   at most 4 a frame
+                   relaxation 0.15, one neighbour search a
+                   substep, substeps ≤ 1/120 s, at most 4
+                   a frame
 balanced   dfsph   1 % density, 1 % divergence, CFL 0.4,       gameplay that needs volume
                    substeps ≤ 1/120 s
 accurate   dfsph   0.1 % density, 0.1 % divergence, CFL 0.2,   validation, cut-scenes
@@ -36,9 +37,12 @@ PRESETS = {
     # stirred: mean compression 4.7 → 3.0 %; the same pool still (6,000, 3 s): 5.2 → 2.9 %,
     # rest jitter 0.11 → 0.05 m/s, volume −4.6 → −2.5 %; dam break's fastest particle 15 → 13 m/s.
     # 3 iterations with Chebyshev ρ = 0.8 in place of 4 plain (docs/performance.md, "PBF
-    # iterations"): the stirred 20k pool 2.96 → 2.46 %, a quarter fewer passes; ρ 0.9 blew up
+    # iterations"): the stirred 20k pool 2.96 → 2.46 %, a quarter fewer passes; ρ 0.9 blew up.
+    # one_search: the next substep reads the solve's lists and densities (systems/pbf.py):
+    # the same pool 17.31 → 14.46 ms a frame at 2.459 → 2.458 % (python -m demo.bench --one-search)
     "fast": dict(solver="pbf", cfl=0.5, max_dt=1.0 / 120.0, max_substeps=4,
-                 solver_options=dict(iterations=3, relaxation=0.15, chebyshev=0.8)),
+                 solver_options=dict(iterations=3, relaxation=0.15, chebyshev=0.8,
+                                     one_search=True)),
     "balanced": dict(solver="dfsph", cfl=0.4, max_dt=1.0 / 120.0, max_substeps=40,
                      solver_options=dict(tolerance=1.0, divergence_tolerance=1.0)),
     "accurate": dict(solver="dfsph", cfl=0.2, max_dt=1.0 / 240.0, max_substeps=400,

@@ -46,7 +46,8 @@ widened as much; with lasting neighbour lists (``ListSkin``) the rows are sorted
 lists are built, and may have drifted half the skin more. PBF sorts the grid once more, on its
 predicted positions x*, without reordering the rows (``grid.indirect``): its cells then hold
 rows ``grid.order[k]``, which have moved since by at most PBF's corrections (iterations ×
-CORRECTION_CAP × h). Rows added since the sort
+CORRECTION_CAP × h); with ``one_search`` it reorders the rows by that sort, and they have
+moved as much. Rows added since the sort
 (``sorted_rows..count-1``) are checked one by one. Where ``sorted_rows`` is −1 (before the
 first step, after rows were removed) the query counting-sorts the current positions into
 arrays of its own (systems.core.grid.sort_by_cell), kept in ``_PRIVATE`` for that CellGrid
@@ -186,9 +187,11 @@ def _grid(sim) -> tuple:
     if 0 <= grid.sorted_rows <= n and grid.start[-1] == grid.sorted_rows:
         _PRIVATE.pop(grid, None)
         pbf = sim.components_of(PBF)
-        if pbf is not None and grid.indirect:   # PBF re-sorted x* last, through grid.order
+        if pbf is not None and (grid.indirect or grid.solver_sorted):
+            # PBF sorted x* last (through grid.order, or reordering the rows: one_search); its
+            # corrections moved the rows since
             drift_cells = pbf.iterations * CORRECTION_CAP
-            return (grid.start, grid.order, True, grid.sorted_rows, n, *common,
+            return (grid.start, grid.order, grid.indirect, grid.sorted_rows, n, *common,
                     max(2, 1 + math.ceil(drift_cells - 1e-9)))
         skin = sim.components_of(ListSkin)      # rows unsorted for as long as its lists last
         return (grid.start, np.zeros(0, INDEX), False, grid.sorted_rows, n, *common,

@@ -33,6 +33,9 @@ class Density(esper.Processor):
     def process(self, dt):
         for ent, (fluid, pos, mass, rho, kernel, material, nbrs, boundary, bnbrs) in \
                 esper.get_components(*self.requires):
+            grid = esper.try_component(ent, c.CellGrid)
+            if grid is not None and grid.holds_solver_lists(fluid.count):
+                continue              # PBF's one_search left its last iteration's densities
             phase = esper.try_component(ent, c.Phase)
             if phase is None:
                 compute_density(pos.data, mass.data, fluid.count, nbrs.index, nbrs.count,

@@ -2,7 +2,8 @@
 
 Reordering every per-particle array by cell keeps neighbours close in memory (the passes that
 follow read them as nearly contiguous runs). All later passes loop over the lists built here.
-A body with a ``ListSkin`` keeps lists that reach h + skin instead and filters each
+A PBF body with ``one_search`` gets its lists from the solver's search on x* the substep before
+(systems/pbf.py), and this system then has nothing to do. A body with a ``ListSkin`` keeps lists that reach h + skin instead and filters each
 substep's lists from them; it sorts, reorders and scans the cells again only when some
 particle has moved half the skin since (LAMMPS's rule).
 """
@@ -27,6 +28,8 @@ class NeighbourGrid(esper.Processor):
             boundary = esper.try_component(ent, BoundaryParticles)
             bnd_nbrs = esper.try_component(ent, BoundaryNeighbours)
             skin = esper.try_component(ent, ListSkin)
+            if grid.holds_solver_lists(n):
+                continue
             h2 = kernel.h * kernel.h
             if skin is not None and boundary is not None and bnd_nbrs is not None:
                 if lists_last(skin, pos.data, n, boundary.position):
@@ -49,6 +52,7 @@ def sort_and_reorder(ent, pos, grid, n):
                  grid.fill, grid.scratch_cell, grid.order)
     grid.sorted_rows = n
     grid.indirect = False
+    grid.solver_sorted = False
     for comp in esper.components_for_entity(ent):
         if isinstance(comp, ParticleArray) and not comp.recomputed:
             reorder(comp, grid, n)

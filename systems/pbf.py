@@ -21,6 +21,16 @@ builder, on a sorted copy, into the body's own list arrays, which nothing later 
 reads): at game time steps a particle moves a good part of h per substep, and lists from xᵢ
 then miss pairs — measured here, that let a dam break explode. The Jacobi iterations move the
 positions between two buffers, so a substep allocates nothing.
+
+With ``one_search`` (the ``fast`` preset) that search is the substep's only one, as in the
+paper's algorithm: the rows take the order of the sort on x*, and the next substep's density
+and XSPH (and any force before the solve) read these lists, with the last iteration's
+densities ρ*, instead of a sort, a list build and a density pass of their own
+(``CellGrid.solver_sorted``). What the corrections moved within h since the search is missed
+there, as in the paper; the solve itself always searches afresh. Rows added or removed, and a
+boundary that moves (obstacles, floating bodies), bring the grid's own sort back for that
+substep. On the stirred 20k pool that is 0.82 of the substep at the same compression
+(docs/performance.md).
 ``sim.pressures`` holds the pressure the corrections imply: with Δxᵢ ≈ −dt² Σⱼ mⱼ (pᵢ/ρᵢ² +
 pⱼ/ρⱼ²) ∇Wᵢⱼ for the λ part, pᵢ = −λᵢ ρᵢ² / (ρ0 dt²) (λ summed over the iterations).
 
@@ -50,9 +60,10 @@ import numpy as np
 from systems.core import checks
 from systems.core.components import (Acceleration, BoundaryNeighbours, BoundaryParticles, CellGrid,
                                Density, Domain, Fluid, FluidNeighbours, Gravity, Kernel, ListSkin, Mass,
-                               Material, Phase, Position, Pressure, StepControl, Velocity)
+                               Material, ParticleArray, Phase, Position, Pressure, StepControl,
+                               Velocity)
 from systems.core.grid import gather_rows, scatter_rows, sort_by_cell
-from systems.neighbour_grid import fill_lists, filter_lists, largest_move2
+from systems.neighbour_grid import fill_lists, filter_lists, largest_move2, reorder
 from systems.core.kernels import FASTMATH, density_w, fixed_order_mean
 from systems.core.lattice import lattice_sites, lattice_kernel_sum
 from systems.core.pairs import PairData
@@ -80,6 +91,12 @@ class PBF:
     # 0 is plain Jacobi. The fast preset's 3 iterations at ρ = 0.8 beat 4 plain ones (presets)
     chebyshev: float = 0.0
     omega: float = 1.0              # the last iteration's ω
+    # one neighbour search a substep, as Macklin & Müller's algorithm has it: the rows take the
+    # order of the sort on x*, and the next substep's density and XSPH read these lists and the
+    # last iteration's densities instead of sorting and summing again (the grid and the density
+    # pass are a fifth of the fast preset's substep). They miss what the corrections moved
+    # within h: see the docstring
+    one_search: bool = False
     # "fluid" and "walls" → PairData: scratch a snapshot leaves out (refilled every iteration)
     pair_data_scratch: dict = field(default_factory=dict)
     reference_dt: float = 0.0
@@ -100,7 +117,7 @@ class PBF:
     pass_seconds: dict = field(default_factory=dict)
 
     OPTIONS = ("iterations", "relaxation", "tensile_k", "stiffness_memory", "pair_data",
-               "chebyshev")
+               "chebyshev", "one_search")
 
     @classmethod
     def from_options(cls, **options):
@@ -114,8 +131,9 @@ class PBF:
         if "chebyshev" in options:   # ρ < 1, or ω grows past 2 and the iteration diverges
             s.chebyshev = checks.number("chebyshev", options["chebyshev"], non_negative=True,
                                         maximum=0.99)
-        if "pair_data" in options:
-            s.pair_data = checks.boolean("pair_data", options["pair_data"])
+        for key in ("pair_data", "one_search"):
+            if key in options:
+                setattr(s, key, checks.boolean(key, options[key]))
         return s
 
     def fit(self, capacity, dim, dtype, phases):
@@ -178,7 +196,7 @@ class PBFConstraints(esper.Processor):
                 Kernel, Material, Domain, CellGrid, FluidNeighbours, BoundaryParticles, StepControl)
 
     def process(self, dt):
-        for ent, (fluid, s, pos, vel, mass, _rho, p, acc, gravity, kernel, material, domain, grid,
+        for ent, (fluid, s, pos, vel, mass, rho, p, acc, gravity, kernel, material, domain, grid,
                   nbrs, boundary, control) in esper.get_components(*self.requires):
             if dt <= 0.0:
                 continue
@@ -216,6 +234,7 @@ class PBFConstraints(esper.Processor):
                 sort_by_cell(x_star, n, grid.origin, grid.inv_cell, grid.dims, grid.start,
                              grid.fill, grid.scratch_cell, order)
                 grid.indirect = True
+                grid.solver_sorted = False
                 gather_rows(x_star, order, n, s.sorted_x)
                 gather_rows(mass.data, order, n, s.sorted_mass)
                 if phase is not None:
@@ -263,12 +282,28 @@ class PBFConstraints(esper.Processor):
                 s.record("pbf: density + constraint gradients", "force", t2 - t1, n)
                 # a pass over pair data: its ceiling is the cached-pass probe's
                 s.record("pbf: position corrections", "cached" if stored else "force", t3 - t2, n)
-            x_star = moved                     # the free buffer: corrected x* in particle order
-            scatter_rows(x, order, n, x_star)
+            hand_over = s.one_search and order is grid.order
+            if hand_over:                      # the rows take x*'s order: x is theirs now
+                take_sorted_order(ent, grid, n)
+                order, x_star = s.identity, x
+            else:
+                x_star = moved                 # the free buffer: corrected x* in particle order
+                scatter_rows(x, order, n, x_star)
             prediction = (pos.data, vel.data, gravity.vector, f(dt), domain.lo, domain.hi)
             s.density_error_pct = finish(x_star, prediction, s.lam_sum, s.rho_star, order,
                                          acc.data, material.rest_density, n, dt, p.data, s.error,
                                          tables)
+            if hand_over:
+                rho.data[:n] = s.rho_star[:n]
+                grid.sorted_rows, grid.indirect, grid.solver_sorted = n, False, True
+
+
+def take_sorted_order(ent, grid, n):
+    """Reorder every per-particle array of the body by the sort on x* (``grid.order``), as the
+    grid does by its own sort, but for the density and the pressure, which the solve writes."""
+    for comp in esper.components_for_entity(ent):
+        if isinstance(comp, ParticleArray) and not isinstance(comp, (Density, Pressure)):
+            reorder(comp, grid, n)
 
 
 def rest_constraint_scale(kernel):

@@ -51,6 +51,7 @@ def walls(domain, spacing, h, density_code, dtype, grid):
 def resort(boundary, grid):
     """Sort the boundary particles (positions, volumes, owners) by cell again, after some
     were added or moved."""
+    grid.solver_sorted = False         # lists to the moved boundary: the grid builds them anew
     pos = boundary.position
     order = np.zeros(len(pos), grid.order.dtype)
     sort_by_cell(pos, len(pos), grid.origin, grid.inv_cell, grid.dims, boundary.start,

@@ -217,6 +217,15 @@ class CellGrid:
     sorted_rows: int = -1
     # ``start`` describes rows ``order[k]`` (PBF's sort of x*, rows not reordered), not rows k
     indirect: bool = False
+    # the solver sorted the rows on its predicted positions x* and reordered them, and left its
+    # lists and densities for the next substep (PBF's ``one_search``): while rows 0..n−1 stay
+    # those ``sorted_rows`` counts, the next substep's grid and density reuse them
+    solver_sorted: bool = False
+
+    def holds_solver_lists(self, n):
+        """Whether the lists and densities in place are the solver's from the last substep, for
+        these n rows (none added or removed since, no boundary moved: ``solver_sorted``)."""
+        return self.solver_sorted and self.sorted_rows == n
 
 
 @dataclass(eq=False)
