@@ -280,7 +280,8 @@ def pass_table(systems_ns, solver_passes, probe_ns):
     """Rows (pass, ns per particle per pass, probe's matching pass, ratio)."""
     rows = []
     for name, ns in systems_ns.items():
-        if name in PASS_KIND:
+        # under 1 ns a particle the system made no pass (PBF's one_search left it nothing)
+        if name in PASS_KIND and ns >= 1.0:
             kind = PASS_KIND[name]
             rows.append((name, ns, kind, probe_ns[kind], ns / probe_ns[kind]))
     for name, (kind, ns) in solver_passes.items():
