@@ -19,7 +19,8 @@ from .simulation import Simulation
 
 def densities_now(sim: Simulation) -> np.ndarray:
     """ρ of every particle at its current position (row order of ``sim.positions``),
-    recomputed from scratch — ``sim.densities`` holds the values of the last substep's start —
+    recomputed from scratch — ``sim.densities`` holds the values of the last substep's start
+    (with PBF's ``one_search``, those of its last iteration, before its last correction) —
     by the Density system's own kernels: Σⱼ mⱼ W for a body of one material, the number density
     mᵢ Σⱼ W of a body of several (systems/density.py). Leaves the simulation untouched."""
     pos = sim.positions
