@@ -3,9 +3,10 @@
 Reordering every per-particle array by cell keeps neighbours close in memory (the passes that
 follow read them as nearly contiguous runs). All later passes loop over the lists built here.
 A PBF body with ``one_search`` gets its lists from the solver's search on x* the substep before
-(systems/pbf.py), and this system then has nothing to do. A body with a ``ListSkin`` keeps lists that reach h + skin instead and filters each
-substep's lists from them; it sorts, reorders and scans the cells again only when some
-particle has moved half the skin since (LAMMPS's rule).
+(systems/pbf.py), and this system then has nothing to do. A body with a ``ListSkin`` keeps
+lists that reach h + skin instead and filters each substep's lists from them; it sorts,
+reorders and scans the cells again only when some particle has moved half the skin since
+(LAMMPS's rule).
 """
 import esper
 import numba
