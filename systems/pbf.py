@@ -257,8 +257,10 @@ class PBFConstraints(esper.Processor):
                 pairs.fit(nbrs.count, n, dim + 1, pos.data.dtype)
                 wall_pairs.fit(bnbrs.count, n, dim, pos.data.dtype)
             walls = (boundary.position, boundary.volume, bnbrs.index, bnbrs.count)
-            args = (masses, n, nbrs.index, nbrs.count, walls, h, kernel.density_code,
-                    kernel.density_constant, kernel.spiky_grad, material.rest_density)
+            # every scalar in the body's float type, so that a float32 body's passes compute
+            # in float32 (float64's are the values they were)
+            args = (masses, n, nbrs.index, nbrs.count, walls, f(h), kernel.density_code,
+                    f(kernel.density_constant), f(kernel.spiky_grad), f(material.rest_density))
             tables = None
             passes = PAIR_PASSES[pos.data.shape[1], stored]
             lambdas, corrections = passes.lambdas, passes.corrections
@@ -266,17 +268,17 @@ class PBFConstraints(esper.Processor):
                 args = args + (phases, phase.rest_density)
                 tables = (phases, phase.rest_density)
                 lambdas, corrections = passes.lambdas_phases, passes.corrections_phases
-            args = args + (w_dq, s.tensile_k / s.stiffness_scale,
+            args = args + (f(w_dq), f(s.tensile_k / s.stiffness_scale),
                            (pairs.start, pairs.values), (wall_pairs.start, wall_pairs.values))
             t1 = time.perf_counter()
             s.record("pbf: predict + grid on x*", "grid", t1 - t0, n)
             for k in range(s.iterations):
                 t1 = time.perf_counter()
-                lambdas(x, *args, eps, s.lam, s.lam_sum, s.rho_star, k == 0)
+                lambdas(x, *args, f(eps), s.lam, s.lam_sum, s.rho_star, k == 0)
                 t2 = time.perf_counter()
                 # Jacobi: every Δx from the same x, the moved positions into the other buffer
                 omega = s.chebyshev_omega(k)
-                corrections(x, *args, s.lam, domain.lo, domain.hi, cap, omega, moved)
+                corrections(x, *args, s.lam, domain.lo, domain.hi, f(cap), f(omega), moved)
                 x, moved = moved, x
                 t3 = time.perf_counter()
                 s.record("pbf: density + constraint gradients", "force", t2 - t1, n)

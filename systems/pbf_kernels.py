@@ -18,7 +18,7 @@ import numba
 from systems.core.grid import neighbour
 from systems.core.kernels import (FASTMATH, add_weighted, density_w_and_gradient,
                                   spiky_gradient_in, squared_norm)
-from systems.core.pairs import keep, kept
+from systems.core.pairs import keep, kept_as_stored
 
 
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
@@ -33,7 +33,7 @@ def add_wall_terms(x, i, walls, h, h2, code, c_grad, gx, gy, gz, stored, b_pairs
     """The walls' Σ_b V_b W (un-normalised) and (gx, gy, gz) + Σ_b V_b ∇Wᵢ_b; keeps each
     ∇Wᵢ_b in ``b_pairs`` when ``stored``."""
     b_pos, b_volume, b_index, b_count = walls
-    wall = 0.0
+    wall = gx - gx                 # 0 in the body's float type
     for k in range(b_count[i]):
         b = neighbour(b_index, i, k)
         w, ux, uy, uz = density_w_and_gradient(x, i, b_pos, b, code, h, h2, c_grad, dim)
@@ -51,7 +51,7 @@ def add_wall_corrections(x, i, walls, h, c_grad, lam_i, ax, ay, az, stored, b_pa
     for k in range(b_count[i]):
         b = neighbour(b_index, i, k)
         if stored:
-            ux, uy, uz = kept(b_pairs[1], b_pairs[0][i] + k, dim)
+            ux, uy, uz = kept_as_stored(b_pairs[1], b_pairs[0][i] + k, dim)
         else:
             ux, uy, uz = spiky_gradient_in(x, i, b_pos, b, h, c_grad, dim)
         ax, ay, az = add_weighted(b_volume[b] * lam_i, ux, uy, uz, ax, ay, az)
@@ -79,8 +79,8 @@ def pair_terms(x, i, j, slot, code, h, h2, c_grad, w_dq, tensile_k, stored, pair
 def pair_again(x, i, j, slot, code, h, h2, c_grad, w_dq, tensile_k, stored, pairs, dim):
     """s_corr and ∇Wᵢⱼ of a pair in the correction pass: read back, or computed again."""
     if stored:
-        ux, uy, uz = kept(pairs[1], slot, dim)
-        return 1.0 * pairs[1][numba.uint64(slot), dim], ux, uy, uz
+        ux, uy, uz = kept_as_stored(pairs[1], slot, dim)
+        return pairs[1][numba.uint64(slot), dim], ux, uy, uz
     w, ux, uy, uz = density_w_and_gradient(x, i, x, j, code, h, h2, c_grad, dim)
     return tensile_of(w, w_dq, tensile_k), ux, uy, uz
 
@@ -92,7 +92,7 @@ def move(x, i, ax, ay, az, limit2, lo, hi, out, omega, dim):
     d2 = ax * ax + ay * ay
     if dim == 3:
         d2 += az * az
-    scale = math.sqrt(limit2 / d2) if d2 > limit2 else 1.0
+    scale = math.sqrt(limit2 / d2) if d2 > limit2 else limit2 / limit2
     for d in range(dim):
         a = ax if d == 0 else (ay if d == 1 else az)
         t = x[i, d] + scale * a
@@ -121,15 +121,16 @@ def _pair_passes(DIM, STORED):
         h2 = h * h
         dim = DIM
         stored = STORED
-        inv_rho0 = 1.0 / rest_density
+        one = h / h                # 1 in the type the scalars come in (the body's)
+        inv_rho0 = one / rest_density
         for i in numba.prange(n):
             # density and constraint gradients in one pass over the lists: using the Density
             # system's summation as a separate pass was measured 10–15 % slower per substep
-            rho = 0.0
-            gx = 0.0
-            gy = 0.0
-            gz = 0.0
-            squares = 0.0
+            rho = h - h
+            gx = h - h
+            gy = h - h
+            gz = h - h
+            squares = h - h
             base = pairs[0][i] if stored else 0
             for k in range(count[i]):
                 j = neighbour(index, i, k)
@@ -145,7 +146,7 @@ def _pair_passes(DIM, STORED):
                                               b_pairs, dim)
             rho = c_density * (rho + rest_density * wall)
             rho_star[i] = rho
-            c = max(rho * inv_rho0 - 1.0, 0.0)
+            c = max(rho * inv_rho0 - one, h - h)
             store_lambda(i, c, squared_norm(gx, gy, gz, dim) + squares, eps, lam, lam_sum, first)
 
 
@@ -157,12 +158,12 @@ def _pair_passes(DIM, STORED):
         h2 = h * h
         dim = DIM
         stored = STORED
-        inv_rho0 = 1.0 / rest_density
+        inv_rho0 = (h / h) / rest_density
         limit2 = cap * cap
         for i in numba.prange(n):
-            ax = 0.0
-            ay = 0.0
-            az = 0.0
+            ax = h - h
+            ay = h - h
+            az = h - h
             base = pairs[0][i] if stored else 0
             for k in range(count[i]):
                 j = neighbour(index, i, k)

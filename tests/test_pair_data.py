@@ -55,6 +55,9 @@ def test_float32_pair_data_rounds_once_and_the_states_stay_together(solver):
         kept.step(1 / 60)
         computed.step(1 / 60)
     a, b = by_id(kept, "positions"), by_id(computed, "positions")
+    if solver == "pbf":      # its 2D passes compute in float32: what they keep is what they compute
+        assert np.array_equal(a, b)
+        return
     assert not np.array_equal(a, b)        # it is rounded, ...
     assert np.abs(a - b).max() < 1e-3 * kept.spacing      # ... by a float32 rounding's worth
 

@@ -43,6 +43,7 @@ import math
 from typing import NamedTuple
 
 import numba
+import numba.extending
 
 # fastmath without nnan/ninf: kernels may still see (and propagate) a NaN honestly. Without
 # "contract" and "reassoc" too: with either, a kernel compiled in the process and the same
@@ -116,7 +117,7 @@ def spiky_w(r, h, c):
 def spiky_grad_factor(r, h, c_grad):
     """s such that the spiky gradient is ∇W(x) = s·x for a separation x of length r > 0."""
     if r >= h:
-        return 0.0
+        return r - r               # 0 in r's type (a literal 0.0 would make it float64)
     t = h - r
     return -c_grad * t * t / r
 
@@ -143,6 +144,20 @@ def viscosity_w_3d(r, h, c):
     if r >= h:
         return 0.0
     return c * (-r * r * r / (2.0 * h * h * h) + r * r / (h * h) + h / (2.0 * r) - 1.0)
+
+
+def as_type_of(x, like):
+    """``x`` in the float type of ``like`` (compiled: float32 if ``like`` is float32, else
+    ``x`` as it is). Kernels compute in the type of their scalar arguments this way: a
+    literal or a float64 operand would make every operation after it float64."""
+    return type(like)(x)
+
+
+@numba.extending.overload(as_type_of, inline="always")
+def _as_type_of(x, like):
+    if isinstance(like, numba.types.Float) and like.bitwidth == 32:
+        return lambda x, like: numba.float32(x)
+    return lambda x, like: x
 
 
 @numba.njit(inline="always", cache=True)
@@ -223,17 +238,21 @@ def density_w_and_gradient(pos, i, other, j, code, h, h2, c_grad, dim):
     two calls' separations and roots: PBF's λ pass read 97.8 ns a particle with the two calls
     and 90.7 with this (stirred 20k pool, float32)."""
     dx, dy, dz, r2 = separation_in(pos, i, other, j, dim)
+    # in the type of the caller's scalars: float32 where they are (PBF on a float32 body, which
+    # then computes in float32), unchanged where they are float64
+    dx, dy, dz, r2 = as_type_of(dx, h), as_type_of(dy, h), as_type_of(dz, h), as_type_of(r2, h)
+    zero = r2 - r2                 # 0 in that type (a literal 0.0 is float64)
     if r2 >= h2:
-        return 0.0, 0.0, 0.0, 0.0
+        return zero, zero, zero, zero
     r = math.sqrt(r2)
     t = h - r if code == 0 else h2 - r2
     w = t * t * t
     if r2 < (COINCIDENT * h) ** 2:
         if i == j:           # as spiky_gradient: a particle and itself
-            return w, 0.0, 0.0, 0.0
+            return w, zero, zero, zero
         ux, uy, uz = coincident_direction(i, j, dim)
         s = c_grad * h * h
-        return w, s * ux, s * uy, s * uz
+        return w, s * as_type_of(ux, h), s * as_type_of(uy, h), s * as_type_of(uz, h)
     s = spiky_grad_factor(r, h, c_grad)
     return w, s * dx, s * dy, s * dz
 
@@ -247,7 +266,7 @@ def add_weighted(w, gx, gy, gz, ax, ay, az):
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
 def squared_norm(x, y, z, dim):
     """x² + y² (+ z² in 3D), summed in that order."""
-    return x * x + y * y + (z * z if dim == 3 else 0.0)
+    return x * x + y * y + (z * z if dim == 3 else x - x)
 
 
 @numba.njit(cache=True)

@@ -73,6 +73,17 @@ def kept(values, slot, dim):
 
 
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def kept_as_stored(values, slot, dim):
+    """``kept`` in the stored type (float32 pair data reads as float32: PBF computes in the
+    body's type); the same values."""
+    slot = numba.uint64(slot)
+    uz = values[slot, 0] - values[slot, 0]
+    if dim == 3:
+        uz = values[slot, 2]
+    return values[slot, 0], values[slot, 1], uz
+
+
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
 def gradient_kept(pos, i, other, j, h, c_grad, stored, values, slot, dim):
     """∇ᵢW_spiky of the pair (xᵢ, otherⱼ) in ``dim`` dimensions, computed, and kept in
     values[slot] when ``stored``."""
