@@ -59,10 +59,13 @@ def sort_and_reorder(ent, pos, grid, n):
             reorder(comp, grid, n)
 
 
-def unsorted_drift(skin, n):
+def unsorted_drift(skin, n, grid):
     """How far rows may be from the cells the grid sorted them into: half the skin while
-    lasting lists hold them unsorted, else 0 (sorted this substep)."""
-    return 0.5 * skin.skin if skin is not None and skin.built_rows == n else 0.0
+    lasting lists hold them unsorted; the solver's corrections since its sort where the
+    rows are the solver's (PBF's one_search); else 0 (sorted this substep)."""
+    if skin is not None and skin.built_rows == n:
+        return 0.5 * skin.skin
+    return grid.solver_drift if grid.holds_solver_lists(n) else 0.0
 
 
 def lists_last(skin, pos, n, wall_pos):

@@ -284,7 +284,8 @@ class PBFConstraints(esper.Processor):
                 s.record("pbf: density + constraint gradients", "force", t2 - t1, n)
                 # a pass over pair data: its ceiling is the cached-pass probe's
                 s.record("pbf: position corrections", "cached" if stored else "force", t3 - t2, n)
-            hand_over = s.one_search and order is grid.order
+            # not with lasting lists: their filter path keeps the rows' order (ListSkin)
+            hand_over = s.one_search and skin is None and order is grid.order
             if hand_over:                      # the rows take x*'s order: x is theirs now
                 take_sorted_order(ent, grid, n)
                 order, x_star = s.identity, x
@@ -298,6 +299,7 @@ class PBFConstraints(esper.Processor):
             if hand_over:
                 rho.data[:n] = s.rho_star[:n]
                 grid.sorted_rows, grid.indirect, grid.solver_sorted = n, False, True
+                grid.solver_drift = s.iterations * CORRECTION_CAP * h
 
 
 def take_sorted_order(ent, grid, n):

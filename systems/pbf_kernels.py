@@ -16,7 +16,7 @@ from typing import NamedTuple
 import numba
 
 from systems.core.grid import neighbour
-from systems.core.kernels import (FASTMATH, add_weighted, density_w_and_gradient,
+from systems.core.kernels import (FASTMATH, add_weighted, as_type_of, density_w_and_gradient,
                                   spiky_gradient_in, squared_norm)
 from systems.core.pairs import keep, kept_as_stored
 
@@ -33,7 +33,7 @@ def add_wall_terms(x, i, walls, h, h2, code, c_grad, gx, gy, gz, stored, b_pairs
     """The walls' Σ_b V_b W (un-normalised) and (gx, gy, gz) + Σ_b V_b ∇Wᵢ_b; keeps each
     ∇Wᵢ_b in ``b_pairs`` when ``stored``."""
     b_pos, b_volume, b_index, b_count = walls
-    wall = gx - gx                 # 0 in the body's float type
+    wall = as_type_of(0.0, h)      # in the body's float type
     for k in range(b_count[i]):
         b = neighbour(b_index, i, k)
         w, ux, uy, uz = density_w_and_gradient(x, i, b_pos, b, code, h, h2, c_grad, dim)
@@ -92,7 +92,7 @@ def move(x, i, ax, ay, az, limit2, lo, hi, out, omega, dim):
     d2 = ax * ax + ay * ay
     if dim == 3:
         d2 += az * az
-    scale = math.sqrt(limit2 / d2) if d2 > limit2 else limit2 / limit2
+    scale = math.sqrt(limit2 / d2) if d2 > limit2 else as_type_of(1.0, limit2)
     for d in range(dim):
         a = ax if d == 0 else (ay if d == 1 else az)
         t = x[i, d] + scale * a
@@ -121,16 +121,16 @@ def _pair_passes(DIM, STORED):
         h2 = h * h
         dim = DIM
         stored = STORED
-        one = h / h                # 1 in the type the scalars come in (the body's)
+        one = as_type_of(1.0, h)   # in the type the scalars come in (the body's)
         inv_rho0 = one / rest_density
         for i in numba.prange(n):
             # density and constraint gradients in one pass over the lists: using the Density
             # system's summation as a separate pass was measured 10–15 % slower per substep
-            rho = h - h
-            gx = h - h
-            gy = h - h
-            gz = h - h
-            squares = h - h
+            rho = as_type_of(0.0, h)
+            gx = as_type_of(0.0, h)
+            gy = as_type_of(0.0, h)
+            gz = as_type_of(0.0, h)
+            squares = as_type_of(0.0, h)
             base = pairs[0][i] if stored else 0
             for k in range(count[i]):
                 j = neighbour(index, i, k)
@@ -146,7 +146,7 @@ def _pair_passes(DIM, STORED):
                                               b_pairs, dim)
             rho = c_density * (rho + rest_density * wall)
             rho_star[i] = rho
-            c = max(rho * inv_rho0 - one, h - h)
+            c = max(rho * inv_rho0 - one, as_type_of(0.0, h))
             store_lambda(i, c, squared_norm(gx, gy, gz, dim) + squares, eps, lam, lam_sum, first)
 
 
@@ -158,12 +158,12 @@ def _pair_passes(DIM, STORED):
         h2 = h * h
         dim = DIM
         stored = STORED
-        inv_rho0 = (h / h) / rest_density
+        inv_rho0 = as_type_of(1.0, h) / rest_density
         limit2 = cap * cap
         for i in numba.prange(n):
-            ax = h - h
-            ay = h - h
-            az = h - h
+            ax = as_type_of(0.0, h)
+            ay = as_type_of(0.0, h)
+            az = as_type_of(0.0, h)
             base = pairs[0][i] if stored else 0
             for k in range(count[i]):
                 j = neighbour(index, i, k)
@@ -186,13 +186,13 @@ def _pair_passes(DIM, STORED):
         dim = DIM
         stored = STORED
         for i in numba.prange(n):
-            r0 = rest_density[phase[i]]
+            r0 = as_type_of(rest_density[phase[i]], h)     # in the body's float type
             volume = mass[i] / r0
-            number = 0.0
-            gx = 0.0
-            gy = 0.0
-            gz = 0.0
-            squares = 0.0
+            number = as_type_of(0.0, h)
+            gx = as_type_of(0.0, h)
+            gy = as_type_of(0.0, h)
+            gz = as_type_of(0.0, h)
+            squares = as_type_of(0.0, h)
             base = pairs[0][i] if stored else 0
             for k in range(count[i]):
                 j = neighbour(index, i, k)
@@ -202,12 +202,14 @@ def _pair_passes(DIM, STORED):
                 gx += ux
                 gy += uy
                 gz += uz
-                squares += rest_body / rest_density[phase[j]] * (ux * ux + uy * uy + uz * uz)
-            wall, bx, by, bz = add_wall_terms(x, i, walls, h, h2, code, c_grad, 0.0, 0.0, 0.0,
+                squares += (rest_body / as_type_of(rest_density[phase[j]], h)
+                            * (ux * ux + uy * uy + uz * uz))
+            zero = as_type_of(0.0, h)
+            wall, bx, by, bz = add_wall_terms(x, i, walls, h, h2, code, c_grad, zero, zero, zero,
                                               stored, b_pairs, dim)
             rho = c_density * (mass[i] * number + r0 * wall)
             rho_star[i] = rho
-            c = max(rho / r0 - 1.0, 0.0)
+            c = max(rho / r0 - as_type_of(1.0, h), zero)
             gx = volume * gx + bx
             gy = volume * gy + by
             gz = volume * gz + bz
@@ -225,19 +227,20 @@ def _pair_passes(DIM, STORED):
         dim = DIM
         stored = STORED
         limit2 = cap * cap
+        half = as_type_of(0.5, h)
         for i in numba.prange(n):
-            r0 = rest_density[phase[i]]
+            r0 = as_type_of(rest_density[phase[i]], h)
             v_i = mass[i] / r0
-            ax = 0.0
-            ay = 0.0
-            az = 0.0
+            ax = as_type_of(0.0, h)
+            ay = as_type_of(0.0, h)
+            az = as_type_of(0.0, h)
             base = pairs[0][i] if stored else 0
             for k in range(count[i]):
                 j = neighbour(index, i, k)
                 s_corr, ux, uy, uz = pair_again(x, i, j, base + k, code, h, h2, c_grad,
                                                 w_dq, tensile_k, stored, pairs, dim)
-                v_j = mass[j] / rest_density[phase[j]]
-                w = lam[i] * v_i + lam[j] * v_j + s_corr * 0.5 * (v_i + v_j)
+                v_j = mass[j] / as_type_of(rest_density[phase[j]], h)
+                w = lam[i] * v_i + lam[j] * v_j + s_corr * half * (v_i + v_j)
                 ax, ay, az = add_weighted(w, ux, uy, uz, ax, ay, az)
             ax, ay, az = add_wall_corrections(x, i, walls, h, c_grad, lam[i], ax, ay, az, stored,
                                               b_pairs, dim)

@@ -228,7 +228,7 @@ class SurfaceTensionForce(esper.Processor):
             n = fluid.count
             if st.sigma == 0.0 or n == 0:
                 continue
-            drift = unsorted_drift(esper.try_component(ent, ListSkin), n)
+            drift = unsorted_drift(esper.try_component(ent, ListSkin), n, grid)
             fill_lists(pos.data, n, pos.data, grid.start, grid, st.support * st.support, nbrs,
                        drift)
             real = pos.data.dtype.type        # the body's float type: one compiled signature

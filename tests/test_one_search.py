@@ -129,3 +129,42 @@ def test_one_search_is_a_checked_option():
         Simulation(solver="pbf", solver_options=dict(one_search="yes"))
     assert Simulation(preset="fast").components_of(PBF).one_search
     assert not Simulation(solver="pbf").components_of(PBF).one_search
+
+
+def test_surface_tension_lists_reach_the_rows_moved_since_the_solvers_sort():
+    """Surface tension builds its own lists (2h) from the grid's cells; with one search the
+    rows have moved since that sort by the corrections, so the scan reaches that far too
+    (neighbour_grid.unsorted_drift): every pair within 2h is found, against brute force."""
+    from systems.neighbour_grid import unsorted_drift
+    from systems.surface_tension import SurfaceNeighbours, SurfaceTension
+    sim = scenes.build("dam_break", particles=1500, preset="fast")
+    sim.add_effect("surface_tension", sigma=0.0728)
+    support = sim.components_of(SurfaceTension).support
+    grid = sim.component(CellGrid)
+    left = 0.0
+    for _ in range(30):
+        sim.step(1 / 60)
+        assert grid.holds_solver_lists(sim.count)
+        pos = sim.positions
+        # how far each row is outside the cell it was sorted into: the scan must allow it
+        rows = np.arange(sim.count)
+        cell = np.searchsorted(grid.start, rows, side="right") - 1
+        corner = grid.origin[:2] + np.stack([cell % grid.dims[0], cell // grid.dims[0]], 1) / grid.inv_cell
+        outside = np.maximum(corner - pos, pos - (corner + 1.0 / grid.inv_cell)).max()
+        left = max(left, outside)
+        assert outside <= unsorted_drift(None, sim.count, grid)
+        sim.tick("surface_tension")      # lists of the rows as the next substep sees them
+        nbrs = sim.component(SurfaceNeighbours)
+        dist = pair_distances(pos, pos)
+        for i in range(0, sim.count, 7):
+            listed = set(nbrs.index[i, :nbrs.count[i]].tolist())
+            assert listed == set(np.flatnonzero(dist[i] < support).tolist())
+    assert left > 0.0          # rows did leave their cells: the drift was needed
+
+
+def test_lasting_lists_keep_their_own_path():
+    """With a list skin PBF filters its lasting lists in the rows' order: nothing to hand over."""
+    sim = scenes.build("pool", particles=1000, preset="fast", list_skin=0.2)
+    for _ in range(5):
+        sim.step(1 / 60)
+        assert not sim.component(CellGrid).holds_solver_lists(sim.count)

@@ -48,9 +48,12 @@ def test_float64_pair_data_changes_no_bit_of_the_state(solver, case):
         assert np.array_equal(by_id(kept, name), by_id(computed, name)), name
 
 
-@pytest.mark.parametrize("solver", SOLVERS)
+@pytest.mark.parametrize("solver", SOLVERS + ("pbf, two materials",))
 def test_float32_pair_data_rounds_once_and_the_states_stay_together(solver):
-    kept, computed = dam(solver, True, dtype="float32"), dam(solver, False, dtype="float32")
+    phases = solver.endswith("two materials")
+    solver = solver.split(",")[0]
+    kept = dam(solver, True, dtype="float32", phases=phases)
+    computed = dam(solver, False, dtype="float32", phases=phases)
     for _ in range(3):
         kept.step(1 / 60)
         computed.step(1 / 60)

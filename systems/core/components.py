@@ -221,6 +221,8 @@ class CellGrid:
     # lists and densities for the next substep (PBF's ``one_search``): while rows 0..n−1 stay
     # those ``sorted_rows`` counts, the next substep's grid and density reuse them
     solver_sorted: bool = False
+    # how far the solver's corrections may have moved the rows since its sort (m)
+    solver_drift: float = 0.0
 
     def holds_solver_lists(self, n):
         """Whether the lists and densities in place are the solver's from the last substep, for

@@ -117,7 +117,7 @@ def spiky_w(r, h, c):
 def spiky_grad_factor(r, h, c_grad):
     """s such that the spiky gradient is ∇W(x) = s·x for a separation x of length r > 0."""
     if r >= h:
-        return r - r               # 0 in r's type (a literal 0.0 would make it float64)
+        return as_type_of(0.0, r)  # in r's type (a literal 0.0 would make it float64)
     t = h - r
     return -c_grad * t * t / r
 
@@ -241,7 +241,7 @@ def density_w_and_gradient(pos, i, other, j, code, h, h2, c_grad, dim):
     # in the type of the caller's scalars: float32 where they are (PBF on a float32 body, which
     # then computes in float32), unchanged where they are float64
     dx, dy, dz, r2 = as_type_of(dx, h), as_type_of(dy, h), as_type_of(dz, h), as_type_of(r2, h)
-    zero = r2 - r2                 # 0 in that type (a literal 0.0 is float64)
+    zero = as_type_of(0.0, h)      # in that type (a literal 0.0 is float64)
     if r2 >= h2:
         return zero, zero, zero, zero
     r = math.sqrt(r2)
@@ -266,7 +266,7 @@ def add_weighted(w, gx, gy, gz, ax, ay, az):
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
 def squared_norm(x, y, z, dim):
     """x² + y² (+ z² in 3D), summed in that order."""
-    return x * x + y * y + (z * z if dim == 3 else x - x)
+    return x * x + y * y + (z * z if dim == 3 else as_type_of(0.0, x))
 
 
 @numba.njit(cache=True)

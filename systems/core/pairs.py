@@ -13,7 +13,7 @@ import numba
 import numpy as np
 
 from .grid import INDEX
-from .kernels import FASTMATH, spiky_gradient_in
+from .kernels import FASTMATH, as_type_of, spiky_gradient_in
 
 
 @dataclass(eq=False)
@@ -77,7 +77,7 @@ def kept_as_stored(values, slot, dim):
     """``kept`` in the stored type (float32 pair data reads as float32: PBF computes in the
     body's type); the same values."""
     slot = numba.uint64(slot)
-    uz = values[slot, 0] - values[slot, 0]
+    uz = as_type_of(0.0, values[slot, 0])
     if dim == 3:
         uz = values[slot, 2]
     return values[slot, 0], values[slot, 1], uz
