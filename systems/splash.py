@@ -38,8 +38,8 @@ import numba
 import numpy as np
 
 from systems.core import checks
-from systems.core.components import (BoundaryNeighbours, Domain, Fluid, FluidNeighbours, ParticleId,
-                                     Position, Velocity)
+from systems.core.components import (BoundaryNeighbours, CellGrid, Domain, Fluid, FluidNeighbours,
+                                     ParticleId, Position, Velocity)
 from systems.core.lattice import lattice_sites
 from systems.core.stages import FRAME
 
@@ -102,12 +102,16 @@ class Splashes(esper.Processor):
 
     def process(self, dt):
         outbox = outbox_of_world()
-        for _, (fluid, splash, pos, vel, nbrs, walls, ids, domain) in esper.get_components(
+        for ent, (fluid, splash, pos, vel, nbrs, walls, ids, domain) in esper.get_components(
                 *self.requires):
             splash.clock += dt
-            rows = spray_rows(pos.data, vel.data, fluid.count, nbrs.index, nbrs.count,
-                              walls.count, splash.neighbour_fraction * splash.full,
-                              splash.speed ** 2)
+            # plain PBF leaves lists of its sort of x*: list k is row order[k]'s (grid.indirect)
+            grid = esper.try_component(ent, CellGrid)
+            indirect = grid is not None and grid.indirect
+            order = grid.order if indirect else NO_ORDER
+            rows = np.sort(spray_rows(pos.data, vel.data, fluid.count, nbrs.index, nbrs.count,
+                                      walls.count, order, indirect,
+                                      splash.neighbour_fraction * splash.full, splash.speed ** 2))
             spray = ids.data[rows]
             leaving = rows[~np.isin(spray, splash.spray, assume_unique=True)]
             splash.spray = np.sort(spray)
@@ -145,17 +149,22 @@ def throttle(splash: Splash, x, v, origin) -> list[SplashEvent]:
     return events
 
 
+NO_ORDER = np.zeros(0, np.int32)
+
+
 @numba.njit(cache=True)
-def spray_rows(pos, vel, n, index, count, wall_count, fewer_than, speed2):
+def spray_rows(pos, vel, n, index, count, wall_count, order, indirect, fewer_than, speed2):
     """Rows 0..n−1 that are spray: fewer than ``fewer_than`` fluid and wall neighbours (self
     included), |v|² > ``speed2``, and moving away from the centre of their fluid neighbours.
-    Serial."""
+    With ``indirect`` the lists are in sorted order: list s and its entries j are rows
+    ``order[s]`` and ``order[j]``. Serial."""
     dim = pos.shape[1]
     rows = np.empty(n, np.int64)
     k = 0
-    for i in range(n):
-        c = count[i]
-        if c + wall_count[i] >= fewer_than:
+    for s in range(n):
+        i = order[s] if indirect else s
+        c = count[s]
+        if c + wall_count[s] >= fewer_than:
             continue
         v2 = 0.0
         for d in range(dim):
@@ -167,7 +176,8 @@ def spray_rows(pos, vel, n, index, count, wall_count, fewer_than, speed2):
             for d in range(dim):
                 centre = 0.0
                 for q in range(c):
-                    centre += pos[index[i, q], d]
+                    j = order[index[s, q]] if indirect else index[s, q]
+                    centre += pos[j, d]
                 away += vel[i, d] * (pos[i, d] - centre / c)
             if away <= 0.0:
                 continue

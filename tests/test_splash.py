@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from engine import Simulation, embed, scenes
-from systems.core.components import Velocity
+from systems.core.components import Position, Velocity
 from systems.splash import EVENT, Splash, SplashEvent
 
 FRAME = 1 / 60
@@ -149,3 +149,33 @@ def test_bad_splash_parameters_are_refused(game_world, params, error, match):
 def test_the_bulk_count_is_the_rest_lattices(game_world, dim, full):
     sim = Simulation(dim=dim, domain=(1.0,) * dim, spacing=0.05, preset="fast")
     assert sim.add_effect("splash").full == full
+
+
+def test_plain_pbf_lists_in_sorted_order_are_read_for_their_rows(game_world):
+    """Plain PBF leaves lists of its sort of x* (grid.indirect): list k is row order[k]'s and
+    its entries are sorted rows too. Spray is read through that map, the same as from the
+    lists carried over to rows by hand."""
+    from systems.core.components import BoundaryNeighbours, CellGrid, FluidNeighbours
+    from systems.splash import NO_ORDER, spray_rows
+    sim = scenes.dam_break(spacing=0.04, column_width=0.6, column_height=1.2, tank_width=1.6,
+                           tank_height=1.4, solver="pbf")
+    splash = sim.add_effect("splash", speed=0.5, neighbour_fraction=1.0)   # the surface, moving
+    for _ in range(20):
+        sim.step(FRAME)
+    grid, n = sim.component(CellGrid), sim.count
+    assert grid.indirect
+    nbrs, walls = sim.component(FluidNeighbours), sim.component(BoundaryNeighbours)
+    order = grid.order[:n].astype(np.int64)
+    count, wall_count = np.empty(n, np.int32), np.empty(n, np.int32)
+    count[order], wall_count[order] = nbrs.count[:n], walls.count[:n]
+    index = np.empty_like(nbrs.index[:n])
+    index[order] = grid.order[nbrs.index[:n]]
+    args = (splash.neighbour_fraction * splash.full, splash.speed ** 2)
+    pos, vel = sim.component(Position).data, sim.component(Velocity).data
+    by_hand = spray_rows(pos, vel, n, index, count, wall_count, NO_ORDER, False, *args)
+    mapped = np.sort(spray_rows(pos, vel, n, nbrs.index, nbrs.count, walls.count, grid.order,
+                                True, *args))
+    assert len(by_hand) > 0 and np.array_equal(mapped, by_hand)
+    unmapped = spray_rows(pos, vel, n, nbrs.index, nbrs.count, walls.count, NO_ORDER, False,
+                          *args)
+    assert not np.array_equal(unmapped, by_hand)      # reading list k as row k's is wrong
