@@ -29,8 +29,8 @@ densities ρ*, instead of a sort, a list build and a density pass of their own
 (``CellGrid.solver_sorted``). What the corrections moved within h since the search is missed
 there, as in the paper; the solve itself always searches afresh. Rows added or removed, and a
 boundary that moves (obstacles, floating bodies), bring the grid's own sort back for that
-substep. On the stirred 20k pool that is 0.82 of the substep at the same compression
-(docs/performance.md).
+substep; with a ``ListSkin`` it is off. On the stirred 20k pool that is 0.83 of the frame at
+the same compression (docs/performance.md).
 ``sim.pressures`` holds the pressure the corrections imply: with Δxᵢ ≈ −dt² Σⱼ mⱼ (pᵢ/ρᵢ² +
 pⱼ/ρⱼ²) ∇Wᵢⱼ for the λ part, pᵢ = −λᵢ ρᵢ² / (ρ0 dt²) (λ summed over the iterations).
 
