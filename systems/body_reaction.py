@@ -38,8 +38,10 @@ class BodyReaction(esper.Processor):
                          boundary.volume, boundary.owner, bodies.position, kernel.h,
                          kernel.spiky_grad, out)
             else:
-                # PBF's lists and λ are in its sorted order; its Jacobi buffers swap each
-                # iteration, so the corrected sorted x* is sorted_x after an even count
+                # PBF's lists, λ and sorted_mass are in the order it solved in (its sort of x*,
+                # or the rows' own with lasting lists); its Jacobi buffers swap each iteration,
+                # so the corrected x* in that order is sorted_x after an even count (with
+                # lasting lists both buffers hold it)
                 x = pbf.sorted_x if pbf.iterations % 2 == 0 else pbf.moved_x
                 coef = -pbf.sorted_mass[:n] * pbf.lam_sum[:n] / (dt * dt)
                 reaction(x, n, coef.astype(np.float64), bnbrs.index, bnbrs.count,

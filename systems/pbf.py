@@ -109,6 +109,7 @@ class PBF:
     # solve the free one holds x* in particle order (no third position array: memory)
     sorted_x: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     moved_x: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    # the masses in the order of the last solve's lists and λ (read by the body reaction)
     sorted_mass: np.ndarray = field(default_factory=lambda: np.zeros(0))
     sorted_phase: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
     error: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -224,7 +225,9 @@ class PBFConstraints(esper.Processor):
                 filter_lists(x_star, n, x_star, h2, skin.fluid, nbrs)
                 filter_lists(x_star, n, boundary.position, h2, skin.walls, bnbrs)
                 x, moved = s.moved_x, s.sorted_x
-                masses = mass.data
+                # the masses in the lists' order, which the body reaction reads after the solve
+                s.sorted_mass[:n] = mass.data[:n]
+                masses = s.sorted_mass
                 if phase is not None:
                     phases = phase.data
             else:

@@ -9,6 +9,7 @@ from conftest import brute_force_pairs, listed_pairs
 from engine import Simulation, scenes
 from systems.core.components import (BoundaryNeighbours, BoundaryParticles, FluidNeighbours,
                                      ListSkin, Position)
+from systems.rigid_body import RigidBodies
 
 
 def scattered(rng, dim, solver="wcsph", n=500, skin=0.2):
@@ -93,6 +94,35 @@ def test_a_dam_break_with_lasting_lists_is_the_one_with_lists_built_every_subste
     a, b = (np.argsort(s.ids) for s in runs)
     assert np.abs(plain.positions[a] - lasting.positions[b]).max() < 1e-10
     assert np.abs(plain.velocities[a] - lasting.velocities[b]).max() < 1e-8
+
+
+def body_reactions(skin, substeps=6, dt=1 / 240):
+    """The pressure solver's push on a crate in each of ``substeps`` substeps (one system at a
+    time, in the schedule's order) of a PBF pool with two materials (masses that differ)."""
+    sim = Simulation(domain=(1.6, 0.8), spacing=0.02, solver="pbf", list_skin=skin)
+    sim.add_block((0.0, 0.0), (1.6, 0.2), material="honey", hydrostatic=True)
+    sim.add_block((0.0, 0.2), (1.6, 0.5), hydrostatic=True)
+    sim.add_body("box", size=(0.3, 0.15), density=500.0, position=(0.8, 0.5))
+    bodies = sim.components_of(RigidBodies)
+    pushes = []
+    for _ in range(substeps):
+        for system in sim.processor.systems:
+            before = bodies.force.copy()
+            sim.tick(system.name, dt)
+            if system.name == "body_forces":
+                pushes.append(bodies.force - before)
+    return np.array(pushes), sim
+
+
+def test_pbfs_push_on_a_body_is_the_same_with_lasting_lists():
+    """While its lasting lists hold, PBF solves in the rows' own order, not its sort's (here in
+    the first substep: after it the moving crate's walls need lists built again). The body
+    reaction reads the masses in the order PBF solved in; it read those of PBF's last sort,
+    zeros before any, so the crate felt no push."""
+    plain, _ = body_reactions(0.0)
+    lasting, _ = body_reactions(0.3)
+    assert plain[0, 0, 1] > 100.0                      # the water holds the crate up
+    assert np.allclose(lasting, plain, rtol=1e-6, atol=1e-6 * np.abs(plain).max())
 
 
 def test_wcsph_keeps_lists_by_default_and_the_others_rebuild_them():
