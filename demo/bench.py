@@ -16,6 +16,7 @@ Modes (one per run):
     python -m demo.bench --warm-up               # first step after engine.warm_up, cold cache
     python -m demo.bench --lists                 # lasting neighbour lists (bench_lists.py)
     python -m demo.bench --one-search            # PBF's one search a substep (bench_passes.py)
+    python -m demo.bench --peer                  # SPlisHSPlasH's dam break beside Flot's
 
 Kernel compilation (or the numba cache load) happens in a warm-up run on a small scene first
 and is reported as ``compile_s``, excluded from every other figure.
@@ -54,21 +55,17 @@ def parse_args(argv=None):
     p.add_argument("--render", action="store_true",
                    help="time the metaball renderer on the scene's state after --frames frames")
     p.add_argument("--size", default="1280x720", help="render size WxH (with --render)")
-    p.add_argument("--view", choices=("2d", "3d"), default="2d",
-                   help="with --render: the 2D metaball renderer or the 3D view (a 3D scene: "
-                   "the dam break, fast preset, after 30 frames unless --scene, --solver or "
-                   "--frames say otherwise)")
+    p.add_argument("--view", choices=("2d", "3d"), default="2d", help="with --render: 2D, or "
+                   "the 3D view (the 3D dam break, fast, 30 frames unless told otherwise)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--targets", action="store_true", help="the six speed figures of the "
                    "game-scale pool (demo/bench_targets.py)")
     p.add_argument("--quick", action="store_true", help="with --targets: small sizes only")
     p.add_argument("--effects", action="store_true", help="time a base scene and each effect "
                    "added to it (demo/bench_effects.py; --particles defaults to 5000 there)")
-    p.add_argument("--drops", action="store_true", help="the surface-tension drop periods "
-                   "beside Lamb's, 2D and 3D (demo/bench_drops.py)")
-    p.add_argument("--snapshot", action="store_true",
-                   help="what snapshot, restore, save and load cost at 20,000 and 100,000 "
-                   "particles (demo/bench_snapshot.py)")
+    p.add_argument("--drops", action="store_true", help="drop periods beside Lamb's, 2D and 3D")
+    p.add_argument("--snapshot", action="store_true", help="what snapshot, restore, save and "
+                   "load cost at 20,000 and 100,000 particles (demo/bench_snapshot.py)")
     p.add_argument("--pair-passes", action="store_true",
                    help="DFSPH's passes over stored pair data beside the cached-pass probe "
                    "(demo/bench_passes.py; 20,000 particles, 5 alternated runs, ~2 min)")
@@ -86,10 +83,10 @@ def parse_args(argv=None):
     p.add_argument("--lists", action="store_true", help="lasting neighbour lists against none")
     p.add_argument("--one-search", action="store_true", help="the pool, PBF's one search or not")
     p.add_argument("--sleep", action="store_true", help="the game pool stirred, then asleep")
-    p.add_argument("--rows", default=None,
-                   help="with --drops: the table's rows to run, by number, e.g. 1,4 or 1-3,11 "
-                   "(default: all 13, 10-15 min on the 2-core machine unshared; 1-11 about 2 min;"
-                   " the rows are listed in demo/bench_drops.py)")
+    p.add_argument("--peer", action="store_true", help="SPlisHSPlasH and Flot alternated, 5 "
+                   "rounds (demo/bench_peers.py; pip install pysplishsplash; ~1 min)")
+    p.add_argument("--rows", default=None, help="with --drops: the rows (demo/bench_drops.py) "
+                   "to run, e.g. 1,4 or 1-3,11 (default: all 13, 10-15 min; 1-11 about 2 min)")
     return p.parse_args(argv)
 
 
@@ -349,6 +346,9 @@ def main(argv=None):
         from demo.bench_passes import pbf_iterations
         count = args.particles if any(a.startswith("--particles") for a in argv) else 5000
         return _json(args, pbf_iterations(count, out=quiet))
+    if args.peer:
+        from demo.bench_peers import run as peer_rounds
+        return _json(args, peer_rounds(out=quiet))
     if args.one_search:
         from demo.bench_passes import one_search
         return _json(args, one_search(args.particles, 5 * args.frames, out=quiet))

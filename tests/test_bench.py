@@ -10,7 +10,7 @@ import types
 import numpy as np
 import pytest
 
-from demo import bench, bench_drops, probes
+from demo import bench, bench_drops, bench_peers, probes
 from engine import runtime
 
 
@@ -151,3 +151,28 @@ def test_wall_seconds_per_simulated_second_count_every_frame_in_slow_motion(monk
     r = bench.run(args)
     assert r["simulated_s"] == pytest.approx(6 / 120)
     assert r["wall_s_per_sim_s"] == pytest.approx(6 * 0.01 / (6 / 120))
+
+
+def test_the_peer_scene_is_flots_dam_break_and_its_tank_is_closed_and_wound_outwards():
+    """SPlisHSPlasH fills the inside of an inverted volume map: a tank whose faces point in
+    turns the walls inside out (a first version of this box ran 6x slower, the water in them)."""
+    config = bench_peers.SCENE["Configuration"]
+    assert config["sim2D"] and config["DFSPH"]["maxError"] == 0.1
+    block = bench_peers.SCENE["FluidBlocks"][0]
+    diameter = 2 * config["particleRadius"]
+    columns = [math.floor((hi - lo) / diameter + 1e-9) for lo, hi in
+               zip(block["start"][:2], block["end"][:2])]
+    assert columns == [101, 201]        # [start, end) holds 100 × 200 particles a diameter apart
+    lines = bench_peers.UNIT_BOX.splitlines()
+    v = np.array([[float(t) for t in line.split()[1:]] for line in lines if line[0] == "v"])
+    faces = [[int(t) - 1 for t in line.split()[1:]] for line in lines if line[0] == "f"]
+    volume = sum(np.dot(v[a], np.cross(v[b], v[c])) for a, b, c in faces) / 6.0
+    assert volume == pytest.approx(1.0)             # closed, every face's normal outwards
+    edges = [tuple(sorted((f[k], f[(k + 1) % 3]))) for f in faces for k in range(3)]
+    assert all(edges.count(e) == 2 for e in edges)
+
+
+def test_the_peer_benchmark_says_how_to_install_splishsplash_when_it_is_missing(monkeypatch):
+    monkeypatch.setattr(bench_peers, "available", lambda: False)
+    with pytest.raises(SystemExit, match="pip install pysplishsplash"):
+        bench_peers.run(rounds=1)
