@@ -3,7 +3,8 @@ process or loaded from numba's cache (a game's replay recorded on a cold cache m
 on a warm one). Each solver's dam break and a drop with surface tension run in two fresh
 processes sharing an empty cache directory: the first compiles and writes the cache, the
 second loads it. Measured before FASTMATH dropped "contract" (systems/core/kernels.py): DFSPH's
-dam break differed after 40 frames."""
+dam break differed after 40 frames; before it dropped "arcp", float32 PBF without pair data
+differed by an ulp after 3."""
 import os
 import subprocess
 import sys
@@ -18,6 +19,13 @@ from engine import Simulation
 digest = hashlib.sha1()
 for solver in ("wcsph", "dfsph", "pbf"):
     sim = Simulation(dim=2, domain=(1.0, 1.0), spacing=0.04, solver=solver)
+    sim.add_block((0.0, 0.0), (0.4, 0.6))
+    for _ in range(40):
+        sim.step(1 / 60)
+    digest.update(sim.positions.tobytes() + sim.velocities.tobytes())
+for solver, pair_data in (("pbf", False), ("dfsph", True)):     # float32 compute
+    sim = Simulation(dim=2, domain=(1.0, 1.0), spacing=0.04, solver=solver, dtype="float32",
+                     solver_options=dict(pair_data=pair_data))
     sim.add_block((0.0, 0.0), (0.4, 0.6))
     for _ in range(40):
         sim.step(1 / 60)

@@ -252,30 +252,19 @@ def digest(sim):
 
 
 # sha256 prefixes of the state after three 1/60 s frames, computed with the code before
-# materials (commit f6bce98, with the FASTMATH of systems/core/kernels.py of today: no "contract", no
-# "reassoc") on the machine named below. With those two flags the float64 WCSPH and DFSPH
-# kernels rounded differently when numba had just compiled them and when it loaded them from
-# its cache, and each case had two digests; now a cold and a warm cache give the same one.
-# The six digests of then came out the same on znver3 too. wcsph and fountain32 were
-# re-recorded there when each frame's substeps were made equal (engine/schedule.py): theirs
-# were not equal before, the other four's were and those states are unchanged.
+# materials (commit f6bce98, with the FASTMATH of systems/core/kernels.py of then less
+# "contract" and "reassoc") on the machines named below. WCSPH's dam break keeps that state.
+# The others it held (DFSPH's and PBF's dam breaks, honey, float32 DFSPH and the fountain
+# without pair data) changed when FASTMATH dropped "arcp" too and float32 DFSPH came to
+# compute in float32: by rounding (float64 positions and velocities within a relative 5e-14
+# after three frames, python tests/state_digests.py against the commit before), not by
+# materials, and their new digests were not recorded on these machines.
 RECORDED_ON = {("znver4", "0.68.1", "2.4.6"),      # llvm host CPU, numba, numpy
                ("znver3", "0.68.1", "2.4.6")}
 BEFORE = {
     # lists rebuilt every substep, as then (lasting lists keep rows in another order)
     "wcsph": (lambda: scenes.dam_break(spacing=0.1, solver="wcsph", list_skin=0.0),
               {"c1be14a2f385135e"}),
-    "dfsph": (lambda: scenes.dam_break(spacing=0.1, solver="dfsph"), {"e2830f12485a084f"}),
-    "pbf": (lambda: scenes.dam_break(spacing=0.1, solver="pbf"), {"cc1c1b9cbb456563"}),
-    # float32 pair data rounds each ∇W once (systems/dfsph_kernels.py): these two compute
-    # their gradients in every pass, as then (tests/test_pair_data.py: float64 is unchanged)
-    "dfsph32": (lambda: scenes.dam_break(spacing=0.1, solver="dfsph", dtype="float32",
-                                         solver_options=dict(pair_data=False)),
-                {"f7cccff0dc3ae0d4"}),
-    "honey": (lambda: scenes.build("honey", spacing=0.06), {"b5b0f5b2649e8d7e"}),
-    "fountain32": (lambda: scenes.build("fountain", spacing=0.08, dtype="float32",
-                                        solver_options=dict(pair_data=False)),
-                   {"0384bfdc641334f6"}),
 }
 
 

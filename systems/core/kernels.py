@@ -50,8 +50,11 @@ import numba.extending
 # kernel loaded from numba's cache gave different bits on identical inputs (DFSPH's source
 # term, WCSPH's pressure force: LLVM fused and reordered their sums differently), so a run on
 # a cold cache and one on a warm cache diverged (tests/test_determinism.py). Measured cost:
-# about 5 % of a 10k pool frame (within this machine's run-to-run noise).
-FASTMATH = {"nsz", "arcp", "afn"}
+# about 5 % of a 10k pool frame (within this machine's run-to-run noise). Without "arcp" as
+# well, for the same reason: PBF's float32 correction pass without pair data (a division by
+# a loop invariant, which arcp lets LLVM turn into a product with its reciprocal, or not)
+# gave a state 1 ulp apart on a cold and a warm cache.
+FASTMATH = {"nsz", "afn"}
 
 
 DENSITY_KERNELS = {"spiky": 0, "poly6": 1}   # name -> code passed to the density kernel
