@@ -299,11 +299,11 @@ def _control(c, cls, node, path):
 def _solver(c, cls, node, path):
     """DFSPH's and PBF's scratch: one length for every per-row array (their ``fit`` sizes them
     by the first alone)."""
-    if cls is DFSPH:
-        rows = c.array(node, "factor", path, F64, (None,)).shape[0]
+    if cls is DFSPH:     # float64, or the body's float type (files from before: float64)
+        rows = c.array(node, "factor", path, FLOATS, (None,)).shape[0]
         for name in ("kappa", "kappa_sum", "coefficient", "error"):
-            c.array(node, name, path, F64, (rows,))
-        c.array(node, "v_star", path, F64, (rows, None))
+            c.array(node, name, path, FLOATS, (rows,))
+        c.array(node, "v_star", path, FLOATS, (rows, None))
     elif cls is PBF:
         rows = c.array(node, "lam", path, FLOATS, (None,)).shape[0]
         for name in ("lam_sum", "rho_star", "sorted_mass", "error"):

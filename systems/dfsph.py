@@ -152,15 +152,17 @@ class DFSPH:
         stored = stored and self.pair_data_scratch.get("rows") == n
         return stored, (fluid.start, fluid.values), (walls.start, walls.values)
 
-    def fit(self, capacity, dim):
-        """Scratch arrays of at least ``capacity`` rows (grown, never shrunk)."""
-        if self.factor.shape[0] < capacity or self.v_star.shape[1] != dim:
-            self.factor = np.zeros(capacity)
-            self.kappa = np.zeros(capacity)
-            self.kappa_sum = np.zeros(capacity)
-            self.coefficient = np.zeros(capacity)
-            self.error = np.zeros(capacity)
-            self.v_star = np.zeros((capacity, dim))
+    def fit(self, capacity, dim, dtype):
+        """Scratch arrays of at least ``capacity`` rows (grown, never shrunk) in the body's float
+        type, which the passes compute in."""
+        if (self.factor.shape[0] < capacity or self.v_star.shape[1] != dim
+                or self.factor.dtype != dtype):
+            self.factor = np.zeros(capacity, dtype)
+            self.kappa = np.zeros(capacity, dtype)
+            self.kappa_sum = np.zeros(capacity, dtype)
+            self.coefficient = np.zeros(capacity, dtype)
+            self.error = np.zeros(capacity, dtype)
+            self.v_star = np.zeros((capacity, dim), dtype)
 
 
 _SOLVER_COMPONENTS = (Fluid, DFSPH, Position, Velocity, Mass, Density, Pressure, Kernel, Material,
@@ -176,12 +178,13 @@ class DFSPHDivergence(esper.Processor):
     def process(self, dt):
         for ent, (fluid, s, pos, vel, mass, rho, _p, kernel, material, nbrs, boundary, bnbrs,
                   control) in esper.get_components(*self.requires):
-            s.fit(fluid.capacity, pos.data.shape[1])
+            s.fit(fluid.capacity, pos.data.shape[1], pos.data.dtype)
+            f = pos.data.dtype.type     # scalars in the body's float type: its passes compute in it
             phases = _phases(ent)
             pairs = s.pair_arrays(nbrs, bnbrs, fluid.count, pos.data.dtype)
             args = (pos.data, mass.data, fluid.count, nbrs.index, nbrs.count, boundary.position,
-                    boundary.volume, bnbrs.index, bnbrs.count, kernel.h, kernel.spiky_grad,
-                    *pairs, material.rest_density)
+                    boundary.volume, bnbrs.index, bnbrs.count, f(kernel.h), f(kernel.spiky_grad),
+                    *pairs, f(material.rest_density))
             t0 = time.perf_counter()
             passes = PAIR_PASSES[pos.data.shape[1], pairs[0]]
             if phases is None:
@@ -195,9 +198,9 @@ class DFSPHDivergence(esper.Processor):
             if dt <= 0.0:
                 continue
             s.divergence_iterations_used = solve(
-                *args, rho.data, s.factor, vel.data, dt, 0, s.divergence_tolerance, 1,
+                *args, rho.data, s.factor, vel.data, f(dt), 0, s.divergence_tolerance, 1,
                 s.divergence_iterations, s.kappa, s.kappa_sum, s.coefficient, s.error, None,
-                max_rate, phases,
+                f(max_rate), phases,
                 boundary.velocity if boundary.moving else None,
                 s.recorder("divergence", fluid.count))
 
@@ -210,21 +213,22 @@ class DFSPHPressure(esper.Processor):
     def process(self, dt):
         for ent, (fluid, s, pos, vel, mass, rho, p, kernel, material, nbrs, boundary, bnbrs,
                   control, acc, gravity, warm) in esper.get_components(*self.requires):
-            s.fit(fluid.capacity, pos.data.shape[1])
+            s.fit(fluid.capacity, pos.data.shape[1], pos.data.dtype)
+            f = pos.data.dtype.type
             n = fluid.count
             if dt <= 0.0:
                 continue
             predict_velocity(vel.data, acc.data, gravity.vector, n, dt, s.v_star)
             # positions have not moved since the factor pass: its pair data holds
             s.iterations = solve(pos.data, mass.data, n, nbrs.index, nbrs.count, boundary.position,
-                                 boundary.volume, bnbrs.index, bnbrs.count, kernel.h,
-                                 kernel.spiky_grad, *s.pair_arrays(n=n), material.rest_density,
-                                 rho.data, s.factor,
-                                 s.v_star, dt, 1, s.tolerance, s.min_iterations,
+                                 boundary.volume, bnbrs.index, bnbrs.count, f(kernel.h),
+                                 f(kernel.spiky_grad), *s.pair_arrays(n=n),
+                                 f(material.rest_density), rho.data, s.factor,
+                                 s.v_star, f(dt), 1, s.tolerance, s.min_iterations,
                                  s.max_iterations, s.kappa, s.kappa_sum, s.coefficient, s.error,
                                  warm.data,
-                                 material.rest_density * control.correction_speed / kernel.h
-                                 / s.max_iterations, _phases(ent),
+                                 f(material.rest_density * control.correction_speed / kernel.h
+                                   / s.max_iterations), _phases(ent),
                                  boundary.velocity if boundary.moving else None,
                                  s.recorder("density", n), s.warm_start)
             s.density_error_pct = finish(vel.data, acc.data, gravity.vector, rho.data,

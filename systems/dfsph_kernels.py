@@ -5,9 +5,10 @@ The factor pass visits every pair once per substep. With ``stored`` it keeps eac
 ∇Wᵢⱼ and each wall pair's ∇Wᵢ_b in packed pair data (systems/core/pairs.py), and every
 iteration of both solves, divergence-free and constant-density, reads them back instead of
 computing distances, square roots and kernels again: the positions do not move between the
-factors and the end of the pressure solve, only velocities do. Stored in float64 they are the
-very values the iterations would compute, so the result is the same to the bit; stored in
-float32 they are rounded once.
+factors and the end of the pressure solve, only velocities do. They are the very values the
+iterations would compute, so the result is the same to the bit: the passes compute in the
+body's float type (every scalar the solve hands them is of that type, and its literals are
+``as_type_of`` it), so a float32 body's pair data holds what its passes compute.
 
 The one- and several-material kernels share their loops' pieces (inline, so each compiles to
 the operations written out, in the same order).
@@ -17,7 +18,7 @@ from typing import NamedTuple
 import numba
 
 from systems.core.grid import neighbour
-from systems.core.kernels import FASTMATH, add_weighted, squared_norm
+from systems.core.kernels import FASTMATH, add_weighted, as_type_of, squared_norm
 from systems.core.pairs import gradient_again, gradient_kept
 
 
@@ -61,14 +62,14 @@ def add_wall_divergence(pos, vel, i, b_pos, b_volume, b_index, b_count, h, c_gra
                                     dim)
         vx = vel[i, 0]
         vy = vel[i, 1]
-        if moving:
-            vx -= b_vel[b, 0]
-            vy -= b_vel[b, 1]
+        if moving:     # the boundary's velocities are float64: in the body's type here
+            vx -= as_type_of(b_vel[b, 0], h)
+            vy -= as_type_of(b_vel[b, 1], h)
         dv = vx * gx + vy * gy
         if dim == 3:
             vz = vel[i, 2]
             if moving:
-                vz -= b_vel[b, 2]
+                vz -= as_type_of(b_vel[b, 2], h)
             dv += vz * gz
         div += density * b_volume[b] * dv
     return div
@@ -78,10 +79,11 @@ def add_wall_divergence(pos, vel, i, b_pos, b_volume, b_index, b_count, h, c_gra
 def store_source(i, rho_i, div, rest, rate, dt, density_mode, factor, kappa, error):
     """The error (density: ρ* − ρ0; divergence: Dρ/Dt · dt), clamped to [0, rate·dt], in units
     of ``rest``, and the κ that removes it."""
+    zero = as_type_of(0.0, dt)     # in the body's float type, as the scalars
     if density_mode == 1:
-        e = min(max(rho_i + dt * div - rest, 0.0), rate * dt)   # ρ* − ρ0
+        e = min(max(rho_i + dt * div - rest, zero), rate * dt)   # ρ* − ρ0
     else:
-        e = min(max(div, 0.0), rate) * dt                        # Dρ/Dt · dt
+        e = min(max(div, zero), rate) * dt                        # Dρ/Dt · dt
     kappa[i] = e / (dt * dt) * factor[i]
     error[i] = e / rest
 
@@ -107,11 +109,12 @@ def _pair_passes(DIM, STORED):
                         stored, pairs, b_pairs, rest_density, rho, factor):
         dim = DIM
         stored = STORED      # the caller's flag, which picked this kernel set
+        zero = as_type_of(0.0, h)      # in the body's float type (a literal is float64)
         for i in numba.prange(n):
-            sx = 0.0
-            sy = 0.0
-            sz = 0.0
-            squares = 0.0
+            sx = zero
+            sy = zero
+            sz = zero
+            squares = zero
             base = pairs[0][i] if stored else 0
             for k in range(count[i]):
                 j = neighbour(index, i, k)
@@ -122,9 +125,10 @@ def _pair_passes(DIM, STORED):
                 sz += mass[j] * gz
                 squares += mass[j] * mass[j] * (gx * gx + gy * gy + gz * gz)
             sx, sy, sz = add_wall_gradients(pos, i, b_pos, b_volume, b_index, b_count, h, c_grad,
-                                            rest_density, 1.0, sx, sy, sz, stored, b_pairs, True, dim)
+                                            rest_density, as_type_of(1.0, h), sx, sy, sz, stored,
+                                            b_pairs, True, dim)
             denominator = squared_norm(sx, sy, sz, dim) + squares
-            factor[i] = rho[i] / denominator if denominator > 1e-9 else 0.0
+            factor[i] = rho[i] / denominator if denominator > as_type_of(1e-9, h) else zero
 
 
     @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
@@ -141,7 +145,7 @@ def _pair_passes(DIM, STORED):
         dim = DIM
         stored = STORED      # the caller's flag, which picked this kernel set
         for i in numba.prange(n):
-            div = 0.0
+            div = as_type_of(0.0, h)
             base = pairs[0][i] if stored else 0
             for k in range(count[i]):
                 j = neighbour(index, i, k)
@@ -162,11 +166,12 @@ def _pair_passes(DIM, STORED):
         Gather form: reads κ, writes only row i (velocities of neighbours are not read)."""
         dim = DIM
         stored = STORED      # the caller's flag, which picked this kernel set
+        zero = as_type_of(0.0, h)
         for i in numba.prange(n):
             ki = coef[i]
-            ax = 0.0
-            ay = 0.0
-            az = 0.0
+            ax = zero
+            ay = zero
+            az = zero
             base = pairs[0][i] if stored else 0
             for k in range(count[i]):
                 j = neighbour(index, i, k)
@@ -187,12 +192,14 @@ def _pair_passes(DIM, STORED):
         """αᵢ of a body of several materials (systems/dfsph.py's docstring)."""
         dim = DIM
         stored = STORED      # the caller's flag, which picked this kernel set
+        zero = as_type_of(0.0, h)
+        one = as_type_of(1.0, h)
         for i in numba.prange(n):
             m = mass[i]
-            sx = 0.0
-            sy = 0.0
-            sz = 0.0
-            squares = 0.0
+            sx = zero
+            sy = zero
+            sz = zero
+            squares = zero
             base = pairs[0][i] if stored else 0
             for k in range(count[i]):
                 j = neighbour(index, i, k)
@@ -203,13 +210,13 @@ def _pair_passes(DIM, STORED):
                 sz += gz
                 squares += (gx * gx + gy * gy + gz * gz) / mass[j]
             bx, by, bz = add_wall_gradients(pos, i, b_pos, b_volume, b_index, b_count, h, c_grad,
-                                            1.0, 1.0, 0.0, 0.0, 0.0, stored, b_pairs, True, dim)
-            r0 = rest_density[phase[i]]
+                                            one, one, zero, zero, zero, stored, b_pairs, True, dim)
+            r0 = as_type_of(rest_density[phase[i]], h)
             sx = m * sx + r0 * bx
             sy = m * sy + r0 * by
             sz = m * sz + r0 * bz
             denominator = squared_norm(sx, sy, sz, dim) + m * m * m * squares
-            factor[i] = rho[i] / denominator if denominator > 1e-9 else 0.0
+            factor[i] = rho[i] / denominator if denominator > as_type_of(1e-9, h) else zero
 
 
     @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
@@ -220,8 +227,9 @@ def _pair_passes(DIM, STORED):
         ``max_rate`` per unit of rest density; coefᵢ = tᵢ = κᵢ mᵢ²/ρᵢ."""
         dim = DIM
         stored = STORED      # the caller's flag, which picked this kernel set
+        zero = as_type_of(0.0, h)
         for i in numba.prange(n):
-            div = 0.0
+            div = zero
             base = pairs[0][i] if stored else 0
             for k in range(count[i]):
                 j = neighbour(index, i, k)
@@ -229,8 +237,9 @@ def _pair_passes(DIM, STORED):
                                             dim)
                 div += pair_divergence(vel, i, j, gx, gy, gz, dim)
             wall = add_wall_divergence(pos, vel, i, b_pos, b_volume, b_index, b_count, h, c_grad,
-                                       1.0, 0.0, b_vel, moving, stored, b_pairs, dim)
-            r0 = rest_density[phase[i]]
+                                       as_type_of(1.0, h), zero, b_vel, moving, stored, b_pairs,
+                                       dim)
+            r0 = as_type_of(rest_density[phase[i]], h)
             store_source(i, rho[i], mass[i] * div + r0 * wall, r0, max_rate * r0, dt, density_mode,
                          factor, kappa, error)
             coef[i] = kappa[i] * mass[i] * mass[i] / rho[i]
@@ -243,12 +252,14 @@ def _pair_passes(DIM, STORED):
         Pajarola's pressure force), tᵢ read from ``coef``. Gather form, as ``_correct``."""
         dim = DIM
         stored = STORED      # the caller's flag, which picked this kernel set
+        zero = as_type_of(0.0, h)
+        one = as_type_of(1.0, h)
         for i in numba.prange(n):
             m = mass[i]
             t_i = coef[i]
-            ax = 0.0
-            ay = 0.0
-            az = 0.0
+            ax = zero
+            ay = zero
+            az = zero
             base = pairs[0][i] if stored else 0
             for k in range(count[i]):
                 j = neighbour(index, i, k)
@@ -257,9 +268,9 @@ def _pair_passes(DIM, STORED):
                 w = t_i + coef[j]
                 ax, ay, az = add_weighted(w, gx, gy, gz, ax, ay, az)
             bx, by, bz = add_wall_gradients(pos, i, b_pos, b_volume, b_index, b_count, h, c_grad,
-                                            1.0, 1.0, 0.0, 0.0, 0.0, stored, b_pairs, False, dim)
-            wall = rest_density[phase[i]] * kappa[i] / rho[i]
-            inv_m = 1.0 / m
+                                            one, one, zero, zero, zero, stored, b_pairs, False, dim)
+            wall = as_type_of(rest_density[phase[i]], h) * kappa[i] / rho[i]
+            inv_m = one / m
             vel[i, 0] -= dt * (inv_m * ax + wall * bx)
             vel[i, 1] -= dt * (inv_m * ay + wall * by)
             if dim == 3:

@@ -1,7 +1,7 @@
 """Per-pair data (systems/core/pairs.py): DFSPH's factor pass and PBF's λ pass keep each pair's
-kernel gradient (and PBF's s_corr) for the passes after them at the same positions. Kept in
-float64 they are the values those passes would compute, so a float64 state does not change;
-kept in float32 they are rounded once."""
+kernel gradient (and PBF's s_corr) for the passes after them at the same positions. They are
+the values those passes would compute, so a state does not change: in float64, and in float32
+too, where the passes compute in float32."""
 import numpy as np
 import pytest
 
@@ -48,21 +48,19 @@ def test_float64_pair_data_changes_no_bit_of_the_state(solver, case):
         assert np.array_equal(by_id(kept, name), by_id(computed, name)), name
 
 
-@pytest.mark.parametrize("solver", SOLVERS + ("pbf, two materials",))
-def test_float32_pair_data_rounds_once_and_the_states_stay_together(solver):
-    phases = solver.endswith("two materials")
-    solver = solver.split(",")[0]
-    kept = dam(solver, True, dtype="float32", phases=phases)
-    computed = dam(solver, False, dtype="float32", phases=phases)
+@pytest.mark.parametrize("solver", SOLVERS)
+@pytest.mark.parametrize("case", ["2d", "3d", "two materials"])
+def test_float32_pair_data_changes_no_bit_either(solver, case):
+    """The passes compute in the body's float type: what they keep is what they compute. (When
+    they computed in float64, float32 pair data rounded each gradient once.)"""
+    kw = dict(dim=3) if case == "3d" else dict(phases=case == "two materials")
+    kept = dam(solver, True, dtype="float32", **kw)
+    computed = dam(solver, False, dtype="float32", **kw)
     for _ in range(3):
         kept.step(1 / 60)
         computed.step(1 / 60)
-    a, b = by_id(kept, "positions"), by_id(computed, "positions")
-    if solver == "pbf":      # its 2D passes compute in float32: what they keep is what they compute
-        assert np.array_equal(a, b)
-        return
-    assert not np.array_equal(a, b)        # it is rounded, ...
-    assert np.abs(a - b).max() < 1e-3 * kept.spacing      # ... by a float32 rounding's worth
+    for name in FIELDS:
+        assert np.array_equal(by_id(kept, name), by_id(computed, name)), name
 
 
 @pytest.mark.parametrize("layers", [False, True])

@@ -63,19 +63,9 @@ def keep(values, slot, dim, ux, uy, uz):
 
 
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
-def kept(values, slot, dim):
-    """The (ux, uy, uz) ``keep`` stored (uz = 0 in 2D), as float64."""
-    slot = numba.uint64(slot)
-    uz = 0.0
-    if dim == 3:
-        uz = 1.0 * values[slot, 2]
-    return 1.0 * values[slot, 0], 1.0 * values[slot, 1], uz
-
-
-@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
 def kept_as_stored(values, slot, dim):
-    """``kept`` in the stored type (float32 pair data reads as float32: PBF computes in the
-    body's type); the same values."""
+    """The (ux, uy, uz) ``keep`` stored (uz = 0 in 2D), in the stored type: float32 pair data
+    reads as float32 (the solvers compute in the body's type)."""
     slot = numba.uint64(slot)
     uz = as_type_of(0.0, values[slot, 0])
     if dim == 3:
@@ -97,5 +87,5 @@ def gradient_kept(pos, i, other, j, h, c_grad, stored, values, slot, dim):
 def gradient_again(pos, i, other, j, h, c_grad, stored, values, slot, dim):
     """The same gradient in a later pass at the same positions: read back when ``stored``."""
     if stored:
-        return kept(values, slot, dim)
+        return kept_as_stored(values, slot, dim)
     return spiky_gradient_in(pos, i, other, j, h, c_grad, dim)
