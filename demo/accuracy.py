@@ -8,7 +8,7 @@ Runs a matrix — solver × CFL number × tolerance or iterations × resolution,
 on the dam break (Koshizuka & Oka's 1 × 2 m column in a 4 × 3 m tank) and a pool at rest, and
 writes accuracy.csv (every run), accuracy.md (the table) and accuracy.png (error against cost,
 log axes, one marker per solver, the Pareto front of each resolution drawn). Float64 runs
-only: a float32 body's errors are the same to the digits the table shows (tests/test_stability.py).
+only (tests/test_stability.py holds a float32 body's aggregates to float64's).
 
 Error measures (engine.measures), averaged over the run's frames:
   mean_density_error_pct   mean over particles of max(ρ/ρ0 − 1, 0), recomputed at frame ends
