@@ -14,7 +14,9 @@ the game needs last: the functions named in ``also`` (``"module:function"``, imp
 called in the child only, e.g. ``"demo.render:warm_up_kernels"``, a renderer's or the game's
 own kernels), then one substep's systems in reverse order (``sim.tick``; out of order a
 system may raise, after its kernel compiled), then two frames of a new copy (``sim.step``)
-for whatever that left. Where the two meet, both compile the same kernel.
+for whatever that left. A system with several large kernels compiles them in reverse as
+well (``compile_backwards``: PBF's correction pass and finish before its λ pass). Where the
+two meet, both compile the same kernel.
 
 A process, not a thread: numba compiles while holding the GIL, so a thread would stall the
 game's loading screen, where a process leaves it its own core. When the game's Simulation first
@@ -126,11 +128,17 @@ def run(scene: str, encoded: str, *also: str) -> None:
     if builder is not None and "particles" in inspect.signature(builder).parameters:
         overrides["particles"] = min(int(overrides.get("particles", SMALL)), SMALL)
     sim = scenes.build(scene, **overrides)
+    # a system of several kernels compiles them in reverse too (PBF's passes)
+    backwards = [type(s) for s in sim.processor.systems if hasattr(type(s), "compile_backwards")]
+    for cls in backwards:
+        cls.compile_backwards = True
     for system in reversed(sim.processor.systems):
         try:          # out of order a system may meet what it never does (ρ = 0): compiled anyway
             sim.tick(system.name, 1 / 120)
         except (ArithmeticError, ValueError):
             pass
+    for cls in backwards:
+        cls.compile_backwards = False
     sim.close()
     sim = scenes.build(scene, **overrides)        # a state the systems ran in order
     for _ in range(2):

@@ -91,11 +91,9 @@ class PBF:
     # 0 is plain Jacobi. The fast preset's 3 iterations at ρ = 0.8 beat 4 plain ones (presets)
     chebyshev: float = 0.0
     omega: float = 1.0              # the last iteration's ω
-    # one neighbour search a substep, as Macklin & Müller's algorithm has it: the rows take the
-    # order of the sort on x*, and the next substep's density and XSPH read these lists and the
-    # last iteration's densities instead of sorting and summing again (the grid and the density
-    # pass are a fifth of the fast preset's substep). They miss what the corrections moved
-    # within h: see the docstring
+    # one neighbour search a substep (Macklin & Müller's algorithm): the rows take the order of
+    # the sort on x*, and the next substep reads these lists and the last iteration's densities
+    # instead of sorting and summing again (a fifth of the fast substep); see the docstring
     one_search: bool = False
     # "fluid" and "walls" → PairData: scratch a snapshot leaves out (refilled every iteration)
     pair_data_scratch: dict = field(default_factory=dict)
@@ -195,6 +193,9 @@ class PBFConstraints(esper.Processor):
     settings = PBF
     requires = (Fluid, PBF, Position, Velocity, Mass, Density, Pressure, Acceleration, Gravity,
                 Kernel, Material, Domain, CellGrid, FluidNeighbours, BoundaryParticles, StepControl)
+    # set in engine/warm_up.py's child: the correction pass and finish compile before the λ
+    # pass, the reverse of a game's order, so that the game and the child compile different ones
+    compile_backwards = False
 
     def process(self, dt):
         for ent, (fluid, s, pos, vel, mass, rho, p, acc, gravity, kernel, material, domain, grid,
@@ -209,9 +210,8 @@ class PBFConstraints(esper.Processor):
             x_star = s.moved_x                 # x* in particle order, until the sort below
             predict_positions(pos.data, vel.data, acc.data, gravity.vector, n, f(dt), domain.lo,
                               domain.hi, x_star)
-            # neighbours of the predicted positions, on a copy sorted by cell, written into the
-            # body's own lists: nothing after this solver in the substep reads those, and the
-            # next substep's grid rebuilds them (one set of lists: they are most of the memory)
+            # neighbours of x*, on a copy sorted by cell, into the body's own lists (nothing after
+            # this solver reads those; one set of lists: they are most of the memory)
             h2 = kernel.h * kernel.h
             bnbrs = esper.component_for_entity(ent, BoundaryNeighbours)
             skin = esper.try_component(ent, ListSkin)
@@ -275,6 +275,11 @@ class PBFConstraints(esper.Processor):
                            (pairs.start, pairs.values), (wall_pairs.start, wall_pairs.values))
             t1 = time.perf_counter()
             s.record("pbf: predict + grid on x*", "grid", t1 - t0, n)
+            if self.compile_backwards:      # a warm-up: what these write is never used
+                corrections(x, *args, s.lam, domain.lo, domain.hi, f(cap), f(1.0), moved)
+                finish(x_star, (pos.data, vel.data, gravity.vector, f(dt), domain.lo, domain.hi),
+                       s.lam_sum, s.rho_star, order, acc.data, material.rest_density, n, dt,
+                       p.data, s.error, tables)
             for k in range(s.iterations):
                 t1 = time.perf_counter()
                 lambdas(x, *args, f(eps), s.lam, s.lam_sum, s.rho_star, k == 0)

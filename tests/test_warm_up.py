@@ -55,6 +55,11 @@ def test_a_warm_up_leaves_the_first_step_nothing_to_compile(tmp_path, monkeypatc
     assert warming.wait(timeout=600), warming.error()
     assert subprocess.run(cold, check=True, capture_output=True, text=True).stdout.strip() == "False"
     assert warming.done() and warming.seconds is not None and warming.seconds > 0
+    # PBF compiled backwards (PBFConstraints.compile_backwards): its correction pass was in
+    # the cache before its λ pass, where a game that starts at once compiles the λ pass first
+    written = {f.name.split(".")[-4].split("-")[0]: f.stat().st_mtime_ns
+               for f in tmp_path.rglob("pbf_kernels.*.nbc")}
+    assert written["apply_corrections"] < written["constraint_lambdas"], written
     out = subprocess.run([sys.executable, "-c", CHECK], env=dict(os.environ), check=True,
                          capture_output=True, text=True).stdout
     counts = json.loads(out.strip().splitlines()[-1])
