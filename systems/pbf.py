@@ -193,9 +193,7 @@ class PBFConstraints(esper.Processor):
     settings = PBF
     requires = (Fluid, PBF, Position, Velocity, Mass, Density, Pressure, Acceleration, Gravity,
                 Kernel, Material, Domain, CellGrid, FluidNeighbours, BoundaryParticles, StepControl)
-    # set in engine/warm_up.py's child: the correction pass and finish compile before the λ
-    # pass, the reverse of a game's order, so that the game and the child compile different ones
-    compile_backwards = False
+    compile_backwards = False    # engine/warm_up.py's child: compile what a game compiles last first
 
     def process(self, dt):
         for ent, (fluid, s, pos, vel, mass, rho, p, acc, gravity, kernel, material, domain, grid,
@@ -275,7 +273,7 @@ class PBFConstraints(esper.Processor):
                            (pairs.start, pairs.values), (wall_pairs.start, wall_pairs.values))
             t1 = time.perf_counter()
             s.record("pbf: predict + grid on x*", "grid", t1 - t0, n)
-            if self.compile_backwards:      # a warm-up: what these write is never used
+            if self.compile_backwards:      # a warm-up, whose state is thrown away
                 corrections(x, *args, s.lam, domain.lo, domain.hi, f(cap), f(1.0), moved)
                 finish(x_star, (pos.data, vel.data, gravity.vector, f(dt), domain.lo, domain.hi),
                        s.lam_sum, s.rho_star, order, acc.data, material.rest_density, n, dt,
