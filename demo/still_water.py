@@ -4,15 +4,17 @@
     python -m demo.still_water --solver dfsph --profile
     python -m demo.still_water --dim 3 --seconds 3
     python -m demo.still_water --average 0.5 --profile   # also the mean over the last 0.5 s
+    python -m demo.still_water --lattice hex --wall-pressure   # hexagonal, DFSPH's wall pressure
 
 The pool: 1 m wide, 0.5 m deep, 2 cm spacing (5 cm in 3D, 0.5 m deep along z), a plain
-``add_block`` at rest (``--hydrostatic`` starts it hydrostatic instead), 1/60 s frames, each
-solver at its own defaults. The surface is the top particle centres' height plus half a
-spacing; the depth d is measured from there. The pool hydrostatic error is the median of
-|p − ρ0 g d| over the particles in the middle 40 % of the width, relative to the bottom
-pressure ρ0 g H, once without the bottom 5 cm and once with it. The profile bins the same
-particles in bands one spacing high, from the surface down, and gives each band's mean
-pressure over ρ0 g d.
+``add_block`` at rest (``--hydrostatic`` starts it hydrostatic instead; ``--lattice hex`` lays
+it and the walls on the hexagonal lattice), 1/60 s frames, each solver at its own defaults.
+The surface is the top particle centres' height plus half a row (a spacing on the square
+lattice); the depth d is measured from there, the surface's drop from where it was laid.
+The pool hydrostatic error is the median of |p − ρ0 g d| over the particles in the middle
+40 % of the width, relative to the bottom pressure ρ0 g H, once without the bottom 5 cm and
+once with it. The profile bins the same particles in bands one row high, from the surface
+down, and gives each band's mean pressure over ρ0 g d.
 
 ``--average S`` adds the same figures averaged over the frames of the last S seconds: a pool
 that rings (WCSPH's vertical acoustic mode has a period of 4H/c, four frames here) reads at 3 s
@@ -24,9 +26,22 @@ import time
 import numpy as np
 
 from engine import Simulation
+from systems.core import lattice
+from systems.core.components import Kernel
 
 SOLVERS = ("wcsph", "dfsph", "pbf")
 FRAME_DT = 1.0 / 60.0
+
+
+def row_distance(sim):
+    """The distance between the rest lattice's rows (the spacing unless it is hexagonal)."""
+    return lattice.row_distance(sim.spacing, sim.h, sim.lattice,
+                                sim.component(Kernel).density_code)
+
+
+def surface(sim):
+    """The top particle centres' height plus half a row."""
+    return float(sim.positions[:, 1].max()) + 0.5 * row_distance(sim)
 
 
 def pool(solver, dim=2, spacing=None, hydrostatic=False, **options):
@@ -42,17 +57,17 @@ def pool(solver, dim=2, spacing=None, hydrostatic=False, **options):
 
 def measure(sim, block_height=0.5, floor_band=0.05):
     """The pool's figures now: a dict of the errors (percent of ρ0 g H), speeds (m/s), the
-    surface's drop below the block's height (m) and the band profile."""
+    surface's drop below the block's height (m) and the band profile (bands a row high)."""
     pos, p = sim.positions, sim.pressures
-    s = sim.spacing
+    s = row_distance(sim)
     g = float(np.linalg.norm(sim.gravity))
     rho0 = sim.rest_density
-    surface = float(pos[:, 1].max()) + 0.5 * s
-    depth = surface - pos[:, 1]
+    top = surface(sim)
+    depth = top - pos[:, 1]
     lo, hi = sim.domain
     width = hi[0] - lo[0]
     middle = np.abs(pos[:, 0] - (lo[0] + 0.5 * width)) <= 0.2 * width
-    bottom = rho0 * g * surface
+    bottom = rho0 * g * top
     error = np.abs(p - rho0 * g * depth) / bottom
     above_floor = middle & (pos[:, 1] - lo[1] > floor_band)
     bands = []
@@ -66,7 +81,7 @@ def measure(sim, block_height=0.5, floor_band=0.05):
     return dict(error_pct=100.0 * float(np.median(error[above_floor])),
                 error_with_floor_pct=100.0 * float(np.median(error[middle])),
                 speed_p99=float(np.percentile(speed, 99)), speed_max=float(speed.max()),
-                sunk=block_height - surface, bands=bands)
+                sunk=block_height - top, bands=bands)
 
 
 def average(readings):
@@ -87,6 +102,7 @@ def run(solver, dim=2, seconds=3.0, hydrostatic=False, average_seconds=0.0, **op
     """(sim, first frame's reading, last frame's, wall seconds, mean over the last
     ``average_seconds`` or None)."""
     sim = pool(solver, dim, hydrostatic=hydrostatic, **options)
+    laid = surface(sim)                     # the block's height as laid
     first = None
     frames = int(round(seconds / FRAME_DT))
     averaged = frames - int(round(average_seconds / FRAME_DT))
@@ -95,11 +111,11 @@ def run(solver, dim=2, seconds=3.0, hydrostatic=False, average_seconds=0.0, **op
     for frame in range(frames):
         sim.step(FRAME_DT)
         if frame == 0:
-            first = measure(sim)
+            first = measure(sim, laid)
         if average_seconds > 0.0 and frame >= averaged:
-            readings.append(measure(sim))
+            readings.append(measure(sim, laid))
     wall = time.perf_counter() - t0
-    return sim, first, measure(sim), wall, average(readings) if readings else None
+    return sim, first, measure(sim, laid), wall, average(readings) if readings else None
 
 
 def main(argv=None):
@@ -109,17 +125,25 @@ def main(argv=None):
     parser.add_argument("--dim", type=int, choices=(2, 3), default=2)
     parser.add_argument("--seconds", type=float, default=3.0)
     parser.add_argument("--hydrostatic", action="store_true", help="start hydrostatic")
+    parser.add_argument("--lattice", choices=lattice.LATTICES, default="cubic",
+                        help="the rest lattice the block and walls are laid on (2D: hex too)")
+    parser.add_argument("--wall-pressure", action="store_true",
+                        help="DFSPH's walls push with the pressure extrapolated from the fluid")
     parser.add_argument("--profile", action="store_true", help="print the band profile")
     parser.add_argument("--average", type=float, default=0.0, metavar="S",
                         help="also print the figures averaged over the last S seconds")
     args = parser.parse_args(argv)
-    print(f"still pool, {args.dim}D, {'hydrostatic start' if args.hydrostatic else 'plain block'}, "
+    print(f"still pool, {args.dim}D, {args.lattice} lattice"
+          f"{', DFSPH with wall pressure' if args.wall_pressure else ''}, "
+          f"{'hydrostatic start' if args.hydrostatic else 'plain block'}, "
           f"{args.seconds:g} s of 1/60 s frames; errors in % of rho0 g H (median, middle 40 %)")
     print(f"{'solver':7s} {'particles':>9s} {'error':>7s} {'+floor':>7s} {'v p99':>9s} "
           f"{'v max':>9s} {'sunk':>8s} {'f1 v max':>9s} {'wall s':>7s}")
     for solver in args.solver or SOLVERS:
+        options = ({"solver_options": {"wall_pressure": True}}
+                   if args.wall_pressure and solver == "dfsph" else {})
         sim, first, last, wall, mean = run(solver, args.dim, args.seconds, args.hydrostatic,
-                                           args.average)
+                                           args.average, lattice=args.lattice, **options)
         print(f"{solver:7s} {sim.count:9d} {last['error_pct']:6.2f}% {last['error_with_floor_pct']:6.2f}% "
               f"{1e3 * last['speed_p99']:6.2f}mm/s {1e3 * last['speed_max']:6.2f}mm/s "
               f"{1e3 * last['sunk']:6.2f}mm {1e3 * first['speed_max']:6.2f}mm/s {wall:7.1f}")

@@ -35,7 +35,8 @@ class FluidBody:
         self.entity: int | None = None
         self.mirrors: list[tuple[str, int]] = []    # (game world, entity) where it is embedded
         k = constants(h, dim)
-        gamma = spiky_gradient_normalisation(spacing, h, dim, s.density_code)
+        self.lattice = s.lattice
+        gamma = spiky_gradient_normalisation(spacing, h, dim, s.density_code, s.lattice)
         self.kernel = Kernel(h, spacing, s.density_code, density_constant(s.density_code, h, dim),
                              k.spiky_grad / gamma, k.viscosity_laplacian, gamma, dim)
         self.fluid = Fluid(dim=dim)
@@ -62,7 +63,8 @@ class FluidBody:
         self.neighbours = FluidNeighbours(np.zeros((0, stride), np.int32), np.zeros(0, np.int32))
         self.boundary_neighbours = BoundaryNeighbours(np.zeros((0, stride), np.int32),
                                                       np.zeros(0, np.int32))
-        self.boundary = boundary.walls(self.domain, spacing, h, s.density_code, s.dtype, self.grid)
+        self.boundary = boundary.walls(self.domain, spacing, h, s.density_code, s.dtype, self.grid,
+                                       s.lattice)
         self.components = [self.fluid, self.kernel, Material(s.material.name, s.material.rest_density),
                            self.domain, Walls(s.restitution, s.friction), self.gravity,
                            self.control, self.grid, self.neighbours, self.boundary,

@@ -11,6 +11,7 @@ import numpy as np
 
 from systems.core import checks
 from systems.core.kernels import DENSITY_KERNELS
+from systems.core.lattice import LATTICES
 from systems.core.materials import FluidMaterial
 from systems.core.materials import material as resolve_material
 from systems.viscosity_force import VISCOSITY_SOLVERS
@@ -55,12 +56,13 @@ class Settings:
     xsph: float
     capacity: int
     list_skin: float                # neighbour lists' skin, in units of h (0: rebuilt every substep)
+    lattice: str = "cubic"          # the rest lattice blocks and walls are laid on (core/lattice.py)
 
 
 def resolve(dim, domain, spacing, solver, preset, h, material, gravity, cfl, max_substeps,
             max_dt, state_equation, sound_speed, artificial_viscosity, restitution, friction,
             density_kernel, solver_options, xsph, capacity, viscosity_solver, dtype,
-            viscosity, list_skin=None) -> Settings:
+            viscosity, list_skin=None, lattice="cubic") -> Settings:
     """Check ``Simulation``'s arguments (see its docstring) and fill in what was not given:
     a knob given explicitly wins over the preset's, the preset's over the solver's default."""
     if dim not in (2, 3) or isinstance(dim, bool):
@@ -123,6 +125,9 @@ def resolve(dim, domain, spacing, solver, preset, h, material, gravity, cfl, max
     if list_skin is None:
         list_skin = LIST_SKIN.get(solver, 0.0)
     list_skin = checks.number("list_skin", list_skin, non_negative=True, maximum=1.0)
+    checks.choice("lattice", lattice, LATTICES)
+    if lattice == "hex" and dim != 2:
+        raise ValueError("lattice 'hex' is the 2D hexagonal lattice; 3D bodies are cubic")
     return Settings(dim=dim, box=box, spacing=spacing, h=h, solver=solver, preset=preset,
                     cfl=cfl, max_substeps=max_substeps, max_dt=max_dt,
                     min_dt=min(defaults["min_dt"], max_dt), solver_settings=settings,
@@ -130,4 +135,4 @@ def resolve(dim, domain, spacing, solver, preset, h, material, gravity, cfl, max
                     sound_speed=sound_speed, artificial_viscosity=alpha,
                     restitution=restitution, friction=friction, density_code=density_code,
                     viscosity_solver=viscosity_solver, viscosity=viscosity, dtype=float_type,
-                    xsph=xsph, capacity=capacity, list_skin=list_skin)
+                    xsph=xsph, capacity=capacity, list_skin=list_skin, lattice=lattice)

@@ -20,6 +20,7 @@ import numpy as np
 
 from systems.core import checks
 from systems.core.components import WCSPH, BoundaryParticles, ListSkin, Stirrer
+from systems.core.lattice import block_points
 from systems.core.query import cell_volume_per_rest_volume
 from systems.registry import REGISTRY
 from systems.viscosity_force import attach_viscosity, viscosity_components
@@ -81,6 +82,7 @@ class Simulation(GameAPI):
     list_skin : lists within (1 + skin) h kept until a particle moves skin/2 (fraction of h;
         WCSPH 0.2, else 0: rebuilt each substep; systems/neighbour_grid.py).
     budget_ms : ms of simulation a frame may take, or None (engine/frame_budget.py).
+    lattice : "cubic" (default) or "hex" (2D): the rest lattice of blocks and walls (core/lattice.py).
     """
 
     def __init__(self, dim=2, domain=(4.0, 3.0), spacing=0.02, solver=None, *, preset=None,
@@ -89,18 +91,19 @@ class Simulation(GameAPI):
                  artificial_viscosity=0.02, restitution=0.0, friction=0.0,
                  density_kernel="spiky", solver_options=None, xsph=None, capacity=0,
                  viscosity_solver="auto", dtype="float64", viscosity=True,
-                 budget_ms=None, list_skin=None) -> None:
+                 budget_ms=None, list_skin=None, lattice="cubic") -> None:
         s: Settings = resolve(dim, domain, spacing, solver, preset, h, material, gravity, cfl,
                               max_substeps, max_dt, state_equation, sound_speed,
                               artificial_viscosity, restitution, friction, density_kernel,
                               solver_options, xsph, capacity, viscosity_solver, dtype,
-                              viscosity, list_skin)
+                              viscosity, list_skin, lattice)
         self.dim: int = s.dim
         self.spacing: float = s.spacing
         self.h: float = s.h
         self.solver: str = s.solver
         self.preset: str | None = s.preset
         self.dtype: type = s.dtype
+        self.lattice: str = s.lattice          # "cubic" or "hex" (docs/stability.md: stiller)
         self._processor = FluidProcessor(s.solver)
         self._body = FluidBody(s)
         self._materials = MaterialSet(self._body, s.material, s.solver, s.spacing)
@@ -166,13 +169,11 @@ class Simulation(GameAPI):
         if np.any(clipped_hi <= clipped_lo):
             raise ValueError(f"block [{lo.tolist()}, {hi.tolist()}] lies outside the domain "
                              f"[{domain.lo.tolist()}, {domain.hi.tolist()}]")
-        s = self.spacing
-        axes = [clipped_lo[d] + (np.arange(int(math.floor((clipped_hi[d] - clipped_lo[d]) / s + 1e-9))) + 0.5) * s
-                for d in range(self.dim)]
-        if any(len(a) == 0 for a in axes):
-            raise ValueError(f"block [{lo.tolist()}, {hi.tolist()}] is thinner than one spacing ({s} m)")
-        grids = np.meshgrid(*axes, indexing="ij")
-        points = np.stack([g.ravel() for g in grids], axis=1)
+        points = block_points(clipped_lo, clipped_hi, domain.lo, self.spacing, self.h,
+                              self.lattice, self._body.kernel.density_code)
+        if len(points) == 0:
+            raise ValueError(f"block [{lo.tolist()}, {hi.tolist()}] is thinner than one spacing "
+                             f"({self.spacing} m): it holds no site of the {self.lattice} lattice")
         self._materials.refuse_overlap_box(fluid, clipped_lo, clipped_hi, lo, hi)
         if hydrostatic:
             points[:, 1] = self._signal.hydrostatic_heights(points[:, 1], clipped_hi[1])

@@ -156,7 +156,8 @@ def _settings(sim) -> dict:
             "viscosity": sim._viscosity_choice is not None,
             "viscosity_solver": sim._viscosity_choice or "auto",
             "dtype": np.dtype(sim.dtype).name,
-            "list_skin": skin.skin / sim.h if skin is not None else 0.0}
+            "list_skin": skin.skin / sim.h if skin is not None else 0.0,
+            "lattice": body.lattice}
 
 
 # --- restoring -------------------------------------------------------------------------------
@@ -320,6 +321,7 @@ def build(cls, snap: Snapshot):
     """A new ``cls`` (Simulation) built from ``snap``'s settings with its state restored."""
     settings = dict(snap.meta["settings"])
     settings.setdefault("list_skin", 0.0)      # saved before lists lasted: rebuilt every substep
+    settings.setdefault("lattice", "cubic")    # saved before the hexagonal lattice
     try:
         settings["material"] = FluidMaterial(**settings["material"])
         sim = cls(**settings)

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from systems.core.kernels import DENSITY_KERNELS
+from systems.core.lattice import LATTICES
 from systems.registry import EFFECTS
 from systems.viscosity_force import VISCOSITY_SOLVERS
 
@@ -217,7 +218,7 @@ def check_meta(meta, fmt, version):
         "dim", "domain", "spacing", "solver", "preset", "h", "material", "gravity", "cfl",
         "max_substeps", "max_dt", "state_equation", "sound_speed", "artificial_viscosity",
         "restitution", "friction", "density_kernel", "solver_options", "xsph", "viscosity",
-        "viscosity_solver", "dtype"), ("list_skin",))
+        "viscosity_solver", "dtype"), ("list_skin", "lattice"))
     dim = _int("settings.dim", s["dim"], 2, 3)
     _vector("settings.domain", s["domain"], dim, positive=True)
     spacing = _num("settings.spacing", s["spacing"], positive=True)
@@ -248,6 +249,8 @@ def check_meta(meta, fmt, version):
     _num("settings.xsph", s["xsph"], lo=0.0)
     if "list_skin" in s:           # files from before lasting lists: the solver's default
         _num("settings.list_skin", s["list_skin"], lo=0.0, hi=1.0)
+    if "lattice" in s:             # files from before the hexagonal lattice: cubic
+        _choice("settings.lattice", s["lattice"], LATTICES)
     if not isinstance(s["viscosity"], bool):
         _fail("settings.viscosity", "must be true or false", s["viscosity"])
     _choice("settings.viscosity_solver", s["viscosity_solver"], VISCOSITY_SOLVERS)

@@ -44,6 +44,7 @@ from systems.core.components import (Acceleration, BoundaryNeighbours, BoundaryP
 from systems.core.kernels import FASTMATH, fixed_order_mean
 from systems.core.pairs import PairData
 from systems.core.runtime import record_pass
+from systems.core.wall_pressure import push_from_walls, wall_pressures
 from systems.dfsph_kernels import PAIR_PASSES
 from systems.integrate import predict_velocity
 
@@ -79,6 +80,11 @@ class DFSPH:
     pair_data_scratch: dict = field(default_factory=dict)
     # wall seconds and particle-passes of each kind of pass since the last read (benchmarks)
     pass_seconds: dict = field(default_factory=dict)
+    # the walls push with a pressure extrapolated from the fluid (systems/core/wall_pressure.py)
+    # instead of Akinci's (the particle's own): exact on the rest lattice, but a square lattice
+    # is unstable to shear under it (docs/stability.md); meant for lattice="hex"
+    wall_pressure: bool = False
+    wall_scratch: dict = field(default_factory=dict)
 
     def quality_ladder(self):
         """The frame budget's levels (engine/frame_budget.py): both tolerances doubled a level,
@@ -99,7 +105,7 @@ class DFSPH:
         return levels
 
     OPTIONS = ("tolerance", "max_iterations", "divergence_tolerance", "divergence_iterations",
-               "pair_data", "warm_start", "min_iterations")
+               "pair_data", "warm_start", "min_iterations", "wall_pressure")
     # CFL on √(2 g H) + |v|max, not |v|max alone: measured here, a 1 m pool at 2 cm spacing
     # taking 1/120 s steps at rest went unstable within a second
     signal_speed_limited = True
@@ -121,6 +127,8 @@ class DFSPH:
                 setattr(s, key, checks.integer(key, options[key], minimum=1))
         if "pair_data" in options:
             s.pair_data = checks.boolean("pair_data", options["pair_data"])
+        if "wall_pressure" in options:
+            s.wall_pressure = checks.boolean("wall_pressure", options["wall_pressure"])
         if "warm_start" in options:
             s.warm_start = checks.number("warm_start", options["warm_start"], non_negative=True,
                                          maximum=1.0)
@@ -151,6 +159,22 @@ class DFSPH:
         # pair data of other rows (none filled yet: a restored snapshot) is not read
         stored = stored and self.pair_data_scratch.get("rows") == n
         return stored, (fluid.start, fluid.values), (walls.start, walls.values)
+
+    def walls(self, boundary, kernel, accel, n, phases):
+        """What ``solve`` needs to give the walls their extrapolated pressure (None without
+        ``wall_pressure``): scratch sized for ``boundary``, the fluid's n rows and ``accel``."""
+        if not self.wall_pressure:
+            return None
+        if phases is not None:
+            raise ValueError("DFSPH's wall_pressure takes a body of one material")
+        m = len(boundary.position)
+        scratch = self.wall_scratch
+        if scratch.get("rows", (-1, -1)) != (m, n):
+            scratch.update(rows=(m, n), applied=np.zeros(m), now=np.zeros(m), change=np.zeros(m),
+                           weighted=np.zeros(m), weights=np.zeros(m))
+        if scratch.get("zeros") is None or len(scratch["zeros"]) < n or scratch["zeros"].dtype != self.kappa.dtype:
+            scratch["zeros"] = np.zeros(max(n, 1), self.kappa.dtype)
+        return (boundary.owner, np.asarray(accel, np.float64), kernel.density_code, scratch)
 
     def fit(self, capacity, dim, dtype):
         """Scratch arrays of at least ``capacity`` rows (grown, never shrunk) in the body's float
@@ -202,7 +226,8 @@ class DFSPHDivergence(esper.Processor):
                 s.divergence_iterations, s.kappa, s.kappa_sum, s.coefficient, s.error, None,
                 f(max_rate), phases,
                 boundary.velocity if boundary.moving else None,
-                s.recorder("divergence", fluid.count))
+                s.recorder("divergence", fluid.count),
+                walls=s.walls(boundary, kernel, np.zeros(pos.data.shape[1]), fluid.count, phases))
 
 
 class DFSPHPressure(esper.Processor):
@@ -230,7 +255,8 @@ class DFSPHPressure(esper.Processor):
                                  f(material.rest_density * control.correction_speed / kernel.h
                                    / s.max_iterations), _phases(ent),
                                  boundary.velocity if boundary.moving else None,
-                                 s.recorder("density", n), s.warm_start)
+                                 s.recorder("density", n), s.warm_start,
+                                 s.walls(boundary, kernel, gravity.vector, n, _phases(ent)))
             s.density_error_pct = finish(vel.data, acc.data, gravity.vector, rho.data,
                                          s.kappa_sum, s.error, n, dt, s.v_star, p.data)
 
@@ -251,7 +277,7 @@ def _accumulate(kappa_sum, kappa, n):
 def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad, stored,
           pairs, b_pairs, rest_density, rho, factor, vel, dt, density_mode, tolerance_pct,
           min_iterations, max_iterations, kappa, kappa_sum, coef, error, warm, max_rate,
-          phases=None, boundary_velocity=None, record=None, warm_share=0.5):
+          phases=None, boundary_velocity=None, record=None, warm_share=0.5, walls=None):
     """Jacobi iterations on ``vel`` until the mean error ≤ tolerance (percent); returns the
     number of iterations. ``kappa_sum`` collects κ over the iterations.
 
@@ -268,7 +294,9 @@ def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_gr
     body of several materials; ``max_rate`` is then read per unit of ``rest_density`` and
     applied to each particle's own ρ0. ``boundary_velocity`` (M, dim): the boundary particles'
     velocities where they move (None: at rest). ``record(name, seconds)`` is given each
-    iteration pass's wall time (benchmarks)."""
+    iteration pass's wall time (benchmarks). ``walls`` (DFSPH.walls): the walls take the
+    pressure extrapolated from each iteration's total κ, with the hydrostatic term of
+    ``accel`` (systems/core/wall_pressure.py), its change applied after each correction."""
     moving = boundary_velocity is not None
     b_vel = boundary_velocity if moving else b_pos[:0]
     passes = PAIR_PASSES[pos.shape[1], stored]
@@ -280,11 +308,16 @@ def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_gr
         args = args[:-2] + tuple(phases) + (rho,)
         max_rate = max_rate / rest_density
     tolerance = 0.01 * tolerance_pct
+    if walls is not None:
+        walls[3]["applied"][:] = 0.0
     if warm is None:
         kappa_sum[:n] = 0.0
     else:
         _warm_start(kappa, kappa_sum, warm, n, warm_share, rho, mass, phases is not None, coef)
         correct(*args, kappa, coef, vel, dt)
+    if walls is not None:          # the warm start's wall pressure, and the hydrostatic step
+        _push_walls(walls, pos, vel, n, b_pos, b_volume, b_index, b_count, kappa_sum,
+                    walls[3]["zeros"], rho, h, c_grad, rest_density, dt)
     iterations = 0
     while iterations < max_iterations:
         t0 = time.perf_counter()
@@ -295,6 +328,9 @@ def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_gr
         if iterations >= min_iterations and fixed_order_mean(error, n) <= tolerance:
             break
         correct(*args, kappa, coef, vel, dt)
+        if walls is not None:
+            _push_walls(walls, pos, vel, n, b_pos, b_volume, b_index, b_count, kappa_sum, kappa,
+                        rho, h, c_grad, rest_density, dt)
         _accumulate(kappa_sum, kappa, n)
         iterations += 1
         if record is not None:
@@ -302,6 +338,18 @@ def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_gr
     if warm is not None:
         warm[:n] = kappa_sum[:n]
     return iterations
+
+
+def _push_walls(walls, pos, vel, n, b_pos, b_volume, b_index, b_count, kappa_sum, kappa, rho, h,
+                c_grad, rest, dt):
+    """The walls' pressure from the total κ (κ_sum + κ), and its change since the last applied."""
+    owner, accel, code, w = walls
+    wall_pressures(pos, n, b_pos, owner, b_index, b_count, kappa_sum, kappa, rho, code, h, accel,
+                   rest, w["weighted"], w["weights"], w["now"])
+    np.subtract(w["now"], w["applied"], out=w["change"])
+    w["applied"][:] = w["now"]
+    push_from_walls(pos, vel, n, b_pos, b_volume, b_index, b_count, h, c_grad, rest, w["change"],
+                    dt)
 
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)

@@ -2,7 +2,8 @@
 coupling for incompressible SPH", ACM TOG 31(4)).
 
 The walls are sampled with the sites of the fluid's own rest lattice that lie just outside the
-box, as many layers as the kernel reaches (``ceil(h/spacing) − 1``; one at h = 2 × spacing).
+box, as many layers as the kernel reaches (``ceil(h/spacing) − 1``; one at h = 2 × spacing;
+on the 2D hexagonal lattice every site within h of the box, the lattice continued).
 Akinci's boundary volume ``V_b = 1 / Σ_k W_bk`` over such a lattice is the same for every site,
 the volume of one rest-lattice particle, so a fluid particle next to a wall sees the same
 density as one deep inside: a still pool is at ρ0 along its floor and walls too.
@@ -13,14 +14,24 @@ import numpy as np
 
 from .components import BoundaryParticles
 from .grid import sort_by_cell
-from .lattice import lattice_kernel_sum
+from .lattice import lattice_kernel_sum, lattice_points
 
 
-def wall_particles(lo, hi, spacing: float, h: float, density_code: int = 0):
+def wall_particles(lo, hi, spacing: float, h: float, density_code: int = 0, kind: str = "cubic"):
     """(positions (M, dim), volumes (M,)) of the boundary particles around the box [lo, hi]."""
     lo = np.asarray(lo, np.float64)
     hi = np.asarray(hi, np.float64)
     dim = lo.shape[0]
+    volume = 1.0 / lattice_kernel_sum(spacing, h, dim, density_code, kind)
+    if kind == "hex":
+        # the sites of the fluid's own lattice (anchored at lo) outside the box within h of it:
+        # the walls continue the lattice, so a particle next to one sees a whole lattice
+        sites = lattice_points(lo - h, hi + h, lo, spacing, h, density_code)
+        beyond = np.maximum(np.maximum(lo - sites, sites - hi), 0.0)
+        near = np.sqrt((beyond * beyond).sum(axis=1)) < h
+        outside = np.any(sites < lo, axis=1) | np.any(sites >= hi, axis=1)    # blocks: [lo, hi)
+        positions = np.ascontiguousarray(sites[near & outside])
+        return positions, np.full(len(positions), volume)
     layers = max(int(math.ceil(h / spacing - 1e-9)) - 1, 1)
     axes, inside = [], []
     for d in range(dim):
@@ -34,14 +45,13 @@ def wall_particles(lo, hi, spacing: float, h: float, density_code: int = 0):
     in_grids = np.meshgrid(*inside, indexing="ij")
     interior = np.logical_and.reduce([g for g in in_grids])
     positions = np.stack([g[~interior] for g in grids], axis=1)
-    volume = 1.0 / lattice_kernel_sum(spacing, h, dim, density_code)
     return np.ascontiguousarray(positions), np.full(len(positions), volume)
 
 
-def walls(domain, spacing, h, density_code, dtype, grid):
+def walls(domain, spacing, h, density_code, dtype, grid, kind="cubic"):
     """The BoundaryParticles of the box ``domain`` in the particles' ``dtype``, sorted by the
     cells of ``grid``; every one owned by the walls (owner −1)."""
-    pos, vol = wall_particles(domain.lo, domain.hi, spacing, h, density_code)
+    pos, vol = wall_particles(domain.lo, domain.hi, spacing, h, density_code, kind)
     particles = BoundaryParticles(pos.astype(dtype), vol.astype(dtype),
                                   np.zeros_like(grid.start), np.full(len(pos), -1, np.int64))
     resort(particles, grid)

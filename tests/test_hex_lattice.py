@@ -1,0 +1,134 @@
+"""The 2D hexagonal rest lattice (``Simulation(lattice="hex")``, systems/core/lattice.py) and
+the walls' extrapolated pressure (DFSPH's ``wall_pressure``, systems/core/wall_pressure.py)."""
+import numpy as np
+import pytest
+
+from demo.still_water import measure, pool, surface
+from engine import Simulation, measures
+from engine.snapshot import build
+from systems.core.components import BoundaryParticles
+from systems.core.kernels import constants
+from systems.core.lattice import (hex_spacing, lattice_kernel_sum, lattice_sites,
+                                  spiky_gradient_normalisation)
+
+SPACING, H = 0.02, 0.04
+
+
+@pytest.mark.parametrize("code", [0, 1])
+def test_the_hex_lattice_has_the_square_lattices_kernel_sum(code):
+    """So a particle weighs the same and a boundary particle has the same volume on either."""
+    assert lattice_kernel_sum(SPACING, H, 2, code, "hex") == pytest.approx(
+        lattice_kernel_sum(SPACING, H, 2, code), rel=1e-12)
+    assert 1.05 < hex_spacing(SPACING, H, code) / SPACING < 1.1
+    kernel = "spiky" if code == 0 else "poly6"
+    sims = [Simulation(domain=(1.0, 0.8), spacing=SPACING, solver="dfsph", lattice=kind,
+                       density_kernel=kernel) for kind in ("cubic", "hex")]
+    assert sims[0].particle_mass == pytest.approx(sims[1].particle_mass, rel=1e-12)
+    volumes = [sim.component(BoundaryParticles).volume for sim in sims]
+    assert volumes[0][0] == pytest.approx(volumes[1][0], rel=1e-12)
+
+
+def test_the_hex_gradient_normalisation_makes_the_lattice_gradient_exact():
+    """Σⱼ Vⱼ (xⱼ − xᵢ) ⊗ ∇Wᵢⱼ = I on the hex lattice with its own γ (not the square's)."""
+    offsets, r = lattice_sites(SPACING, H, 2, "hex")
+    inside = (r > 0) & (r < H)
+    x, r = offsets[inside], r[inside]
+    gamma = spiky_gradient_normalisation(SPACING, H, 2, 0, "hex")
+    assert gamma != pytest.approx(spiky_gradient_normalisation(SPACING, H, 2), rel=1e-3)
+    c = constants(H, 2).spiky_grad / gamma
+    grad = (c * (H - r) ** 2 / r)[:, None] * x          # ∇W at xᵢ − xⱼ = −x
+    tensor = (x[:, :, None] * grad[:, None, :]).sum(axis=0) / lattice_kernel_sum(SPACING, H, 2, 0, "hex")
+    assert tensor == pytest.approx(np.eye(2), abs=1e-12)
+
+
+def test_a_hex_pool_is_at_rest_density_everywhere_below_its_top_rows():
+    """The walls continue the fluid's lattice: along the floor and both side walls (the rows
+    end a quarter and three quarters of a site from the left wall, anywhere at the right)
+    every particle reads ρ0, as deep inside."""
+    sim = Simulation(domain=(1.0, 0.8), spacing=SPACING, solver="dfsph", lattice="hex")
+    sim.add_block((0.0, 0.0), (1.0, 0.5))
+    pos = sim.positions
+    rho = measures.densities_now(sim)
+    below = pos[:, 1] < pos[:, 1].max() - 2.5 * H
+    near_walls = below & ((pos[:, 0] < H) | (pos[:, 0] > 1.0 - H) | (pos[:, 1] < H))
+    assert near_walls.sum() > 100
+    assert rho[below] == pytest.approx(1000.0, rel=1e-12)
+    rows = np.unique(np.round(pos[:, 1], 9))
+    assert np.diff(rows) == pytest.approx(hex_spacing(SPACING, H) * np.sqrt(3) / 2)
+
+
+def test_a_hex_block_lies_on_the_domains_lattice_wherever_it_starts():
+    sim = Simulation(domain=(1.0, 0.8), spacing=SPACING, solver="wcsph", lattice="hex")
+    sim.add_block((0.0, 0.0), (0.4, 0.3))
+    sim.add_block((0.613, 0.0), (1.0, 0.3))         # a second block, not aligned with the first
+    whole = Simulation(domain=(1.0, 0.8), spacing=SPACING, solver="wcsph", lattice="hex")
+    whole.add_block((0.0, 0.0), (1.0, 0.3))
+    sites = {tuple(np.round(p, 9)) for p in whole.positions}
+    assert all(tuple(np.round(p, 9)) in sites for p in sim.positions)
+
+
+def test_a_hex_lattice_is_2d_and_a_lattice_is_one_of_the_two():
+    with pytest.raises(ValueError, match="lattice"):
+        Simulation(lattice="hexagonal")
+    with pytest.raises(ValueError, match="hex"):
+        Simulation(dim=3, domain=(1.0, 1.0, 1.0), spacing=0.1, lattice="hex")
+    with pytest.raises(TypeError, match="wall_pressure"):
+        Simulation(solver="dfsph", solver_options={"wall_pressure": 1})
+
+
+def test_a_hex_snapshot_builds_a_hex_simulation():
+    sim = Simulation(domain=(1.0, 0.8), spacing=0.05, solver="dfsph", lattice="hex")
+    sim.add_block((0.0, 0.0), (1.0, 0.4))
+    sim.step(1 / 60)
+    again = build(Simulation, sim.snapshot())
+    assert again.lattice == "hex"
+    assert np.array_equal(again.component(BoundaryParticles).position,
+                          sim.component(BoundaryParticles).position)
+    sim.step(1 / 60)
+    again.step(1 / 60)
+    assert np.array_equal(again.positions, sim.positions)
+
+
+def _still(lattice, frames, **options):
+    sim = pool("dfsph", lattice=lattice, solver_options=options)
+    laid = surface(sim)
+    for _ in range(frames):
+        sim.step(1 / 60)
+    return sim, measure(sim, laid)
+
+
+def test_wall_pressure_holds_a_hex_pool_still_where_a_square_pool_slides():
+    """With the walls' extrapolated pressure the column against a side wall is held as the
+    others (Akinci's term gives it 84 % of their support). On the square lattice that column
+    then slides down along the wall, faster and faster (a square lattice under pressure is
+    unstable to shear); on the hexagonal one the pool stays still."""
+    square, m_square = _still("cubic", 12, wall_pressure=True)
+    hexagonal, m_hex = _still("hex", 12, wall_pressure=True)
+    against_wall = square.positions[:, 0] < square.spacing
+    assert square.velocities[against_wall, 1].mean() < -0.05           # sliding down, m/s
+    assert m_square["speed_p99"] > 0.1
+    assert m_hex["speed_p99"] < 0.3 * m_square["speed_p99"]
+    assert m_hex["speed_max"] < 0.05
+
+
+def test_wall_pressure_carries_the_floor_layer():
+    """Akinci's walls leave the layer on the floor at about 1.7 × ρ0 g d; the extrapolated
+    wall pressure brings it to the bulk's, and the first frame's fastest particle from 0.67
+    m/s (the hex pool without it) to below 0.1."""
+    _, plain = _still("hex", 1)
+    held, first = _still("hex", 1, wall_pressure=True)
+    assert plain["speed_max"] > 0.4 and first["speed_max"] < 0.1
+    _, later = _still("hex", 60, wall_pressure=True)
+    floor_band = later["bands"][-1][2]
+    assert floor_band == pytest.approx(1.0, abs=0.1)
+    bulk = [ratio for _, _, ratio in later["bands"][2:-1]]
+    assert np.mean(bulk) == pytest.approx(1.0, abs=0.08)
+
+
+def test_wall_pressure_refuses_a_body_of_several_materials():
+    sim = Simulation(domain=(1.0, 0.8), spacing=0.05, solver="dfsph",
+                     solver_options={"wall_pressure": True})
+    sim.add_block((0.0, 0.0), (1.0, 0.2))
+    sim.add_block((0.0, 0.25), (1.0, 0.4), material="honey")
+    with pytest.raises(ValueError, match="one material"):
+        sim.step(1 / 60)
