@@ -11,7 +11,7 @@ import numpy as np
 
 from systems.core import checks
 from systems.core.kernels import DENSITY_KERNELS
-from systems.core.lattice import LATTICES
+from systems.core.lattice import LATTICES, PACKED
 from systems.core.materials import FluidMaterial
 from systems.core.materials import material as resolve_material
 from systems.viscosity_force import VISCOSITY_SOLVERS
@@ -126,8 +126,9 @@ def resolve(dim, domain, spacing, solver, preset, h, material, gravity, cfl, max
         list_skin = LIST_SKIN.get(solver, 0.0)
     list_skin = checks.number("list_skin", list_skin, non_negative=True, maximum=1.0)
     checks.choice("lattice", lattice, LATTICES)
-    if lattice == "hex" and dim != 2:
-        raise ValueError("lattice 'hex' is the 2D hexagonal lattice; 3D bodies are cubic")
+    if lattice in PACKED and PACKED[lattice] != dim:
+        raise ValueError(f"lattice {lattice!r} is a {PACKED[lattice]}D lattice: a {dim}D body "
+                         f"takes 'cubic' or {'hex' if dim == 2 else 'fcc'!r}")
     return Settings(dim=dim, box=box, spacing=spacing, h=h, solver=solver, preset=preset,
                     cfl=cfl, max_substeps=max_substeps, max_dt=max_dt,
                     min_dt=min(defaults["min_dt"], max_dt), solver_settings=settings,

@@ -82,7 +82,7 @@ class Simulation(GameAPI):
     list_skin : lists within (1 + skin) h kept until a particle moves skin/2 (fraction of h;
         WCSPH 0.2, else 0: rebuilt each substep; systems/neighbour_grid.py).
     budget_ms : ms of simulation a frame may take, or None (engine/frame_budget.py).
-    lattice : "cubic" (default) or "hex" (2D): the rest lattice of blocks and walls (core/lattice.py).
+    lattice : "cubic" (default), "hex" (2D) or "fcc" (3D): the lattice of blocks and walls (core/lattice.py).
     """
 
     def __init__(self, dim=2, domain=(4.0, 3.0), spacing=0.02, solver=None, *, preset=None,
@@ -103,7 +103,7 @@ class Simulation(GameAPI):
         self.solver: str = s.solver
         self.preset: str | None = s.preset
         self.dtype: type = s.dtype
-        self.lattice: str = s.lattice          # "cubic" or "hex" (docs/stability.md: stiller)
+        self.lattice: str = s.lattice          # "cubic", "hex", "fcc" (docs/stability.md: stiller)
         self._processor = FluidProcessor(s.solver)
         self._body = FluidBody(s)
         self._materials = MaterialSet(self._body, s.material, s.solver, s.spacing)

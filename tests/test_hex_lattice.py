@@ -1,5 +1,6 @@
-"""The 2D hexagonal rest lattice (``Simulation(lattice="hex")``, systems/core/lattice.py) and
-the walls' extrapolated pressure (DFSPH's ``wall_pressure``, systems/core/wall_pressure.py)."""
+"""The close-packed rest lattices (``Simulation(lattice="hex")`` in 2D, ``"fcc"`` in 3D,
+systems/core/lattice.py) and the walls' extrapolated pressure (DFSPH's ``wall_pressure``,
+systems/core/wall_pressure.py)."""
 import numpy as np
 import pytest
 
@@ -8,7 +9,7 @@ from engine import Simulation, measures
 from engine.snapshot import build
 from systems.core.components import BoundaryParticles
 from systems.core.kernels import constants
-from systems.core.lattice import (hex_spacing, lattice_kernel_sum, lattice_sites,
+from systems.core.lattice import (fcc_half, hex_spacing, lattice_kernel_sum, lattice_sites,
                                   spiky_gradient_normalisation)
 
 SPACING, H = 0.02, 0.04
@@ -28,17 +29,26 @@ def test_the_hex_lattice_has_the_square_lattices_kernel_sum(code):
     assert volumes[0][0] == pytest.approx(volumes[1][0], rel=1e-12)
 
 
-def test_the_hex_gradient_normalisation_makes_the_lattice_gradient_exact():
-    """Σⱼ Vⱼ (xⱼ − xᵢ) ⊗ ∇Wᵢⱼ = I on the hex lattice with its own γ (not the square's)."""
-    offsets, r = lattice_sites(SPACING, H, 2, "hex")
-    inside = (r > 0) & (r < H)
+@pytest.mark.parametrize("code", [0, 1])
+def test_the_fcc_lattice_has_the_cubic_lattices_kernel_sum(code):
+    assert lattice_kernel_sum(0.05, 0.1, 3, code, "fcc") == pytest.approx(
+        lattice_kernel_sum(0.05, 0.1, 3, code), rel=1e-12)
+    assert 1.1 < np.sqrt(2.0) * fcc_half(0.05, 0.1, code) / 0.05 < 1.15    # nearest distance
+
+
+@pytest.mark.parametrize("dim, kind", [(2, "hex"), (3, "fcc")])
+def test_a_packed_lattices_gradient_normalisation_makes_its_gradient_exact(dim, kind):
+    """Σⱼ Vⱼ (xⱼ − xᵢ) ⊗ ∇Wᵢⱼ = I on the lattice with its own γ (not the cubic one's)."""
+    spacing, h = SPACING * (dim - 1), H * (dim - 1)
+    offsets, r = lattice_sites(spacing, h, dim, kind)
+    inside = (r > 0) & (r < h)
     x, r = offsets[inside], r[inside]
-    gamma = spiky_gradient_normalisation(SPACING, H, 2, 0, "hex")
-    assert gamma != pytest.approx(spiky_gradient_normalisation(SPACING, H, 2), rel=1e-3)
-    c = constants(H, 2).spiky_grad / gamma
-    grad = (c * (H - r) ** 2 / r)[:, None] * x          # ∇W at xᵢ − xⱼ = −x
-    tensor = (x[:, :, None] * grad[:, None, :]).sum(axis=0) / lattice_kernel_sum(SPACING, H, 2, 0, "hex")
-    assert tensor == pytest.approx(np.eye(2), abs=1e-12)
+    gamma = spiky_gradient_normalisation(spacing, h, dim, 0, kind)
+    assert gamma != pytest.approx(spiky_gradient_normalisation(spacing, h, dim), rel=1e-3)
+    c = constants(h, dim).spiky_grad / gamma
+    grad = (c * (h - r) ** 2 / r)[:, None] * x          # ∇W at xᵢ − xⱼ = −x
+    tensor = (x[:, :, None] * grad[:, None, :]).sum(axis=0) / lattice_kernel_sum(spacing, h, dim, 0, kind)
+    assert tensor == pytest.approx(np.eye(dim), abs=1e-12)
 
 
 def test_a_hex_pool_is_at_rest_density_everywhere_below_its_top_rows():
@@ -57,6 +67,16 @@ def test_a_hex_pool_is_at_rest_density_everywhere_below_its_top_rows():
     assert np.diff(rows) == pytest.approx(hex_spacing(SPACING, H) * np.sqrt(3) / 2)
 
 
+def test_an_fcc_pool_is_at_rest_density_everywhere_below_its_top_layers():
+    sim = Simulation(dim=3, domain=(1.0, 0.8, 0.5), spacing=0.05, solver="dfsph", lattice="fcc")
+    sim.add_block((0.0, 0.0, 0.0), (1.0, 0.5, 0.5))
+    pos = sim.positions
+    rho = measures.densities_now(sim)
+    below = pos[:, 1] < pos[:, 1].max() - 0.25
+    assert (below & (pos[:, 2] < 0.1)).sum() > 100 and (below & (pos[:, 1] < 0.1)).sum() > 100
+    assert rho[below] == pytest.approx(1000.0, rel=1e-12)
+
+
 def test_a_hex_block_lies_on_the_domains_lattice_wherever_it_starts():
     sim = Simulation(domain=(1.0, 0.8), spacing=SPACING, solver="wcsph", lattice="hex")
     sim.add_block((0.0, 0.0), (0.4, 0.3))
@@ -67,11 +87,13 @@ def test_a_hex_block_lies_on_the_domains_lattice_wherever_it_starts():
     assert all(tuple(np.round(p, 9)) in sites for p in sim.positions)
 
 
-def test_a_hex_lattice_is_2d_and_a_lattice_is_one_of_the_two():
+def test_hex_is_2d_fcc_is_3d_and_a_lattice_is_one_of_the_three():
     with pytest.raises(ValueError, match="lattice"):
         Simulation(lattice="hexagonal")
-    with pytest.raises(ValueError, match="hex"):
+    with pytest.raises(ValueError, match="'hex' is a 2D lattice"):
         Simulation(dim=3, domain=(1.0, 1.0, 1.0), spacing=0.1, lattice="hex")
+    with pytest.raises(ValueError, match="'fcc' is a 3D lattice"):
+        Simulation(lattice="fcc")
     with pytest.raises(TypeError, match="wall_pressure"):
         Simulation(solver="dfsph", solver_options={"wall_pressure": 1})
 
@@ -132,3 +154,15 @@ def test_wall_pressure_refuses_a_body_of_several_materials():
     sim.add_block((0.0, 0.25), (1.0, 0.4), material="honey")
     with pytest.raises(ValueError, match="one material"):
         sim.step(1 / 60)
+
+
+def test_a_hex_pool_with_wall_pressure_meets_the_hydrostatic_targets():
+    """Issue 15's pressure targets, 2D DFSPH: the pool hydrostatic error within 1 % without and
+    with the floor layer, and every band below the top two, the floor band too, within 3 % of
+    ρ0 g d (averaged over the last 0.5 s of 3, as ``python -m demo.still_water --average``)."""
+    from demo.still_water import run
+    *_, mean = run("dfsph", 2, 3.0, False, 0.5, lattice="hex",
+                   solver_options={"wall_pressure": True, "tolerance": 0.01})
+    assert mean["error_pct"] < 1.0 and mean["error_with_floor_pct"] < 1.0
+    below_top_two = [ratio for k, _, ratio in mean["bands"] if k >= 2]
+    assert below_top_two == pytest.approx([1.0] * len(below_top_two), abs=0.03)

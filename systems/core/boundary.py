@@ -3,7 +3,7 @@ coupling for incompressible SPH", ACM TOG 31(4)).
 
 The walls are sampled with the sites of the fluid's own rest lattice that lie just outside the
 box, as many layers as the kernel reaches (``ceil(h/spacing) − 1``; one at h = 2 × spacing;
-on the 2D hexagonal lattice every site within h of the box, the lattice continued).
+on a close-packed lattice every site within h of the box, the lattice continued).
 Akinci's boundary volume ``V_b = 1 / Σ_k W_bk`` over such a lattice is the same for every site,
 the volume of one rest-lattice particle, so a fluid particle next to a wall sees the same
 density as one deep inside: a still pool is at ρ0 along its floor and walls too.
@@ -23,10 +23,10 @@ def wall_particles(lo, hi, spacing: float, h: float, density_code: int = 0, kind
     hi = np.asarray(hi, np.float64)
     dim = lo.shape[0]
     volume = 1.0 / lattice_kernel_sum(spacing, h, dim, density_code, kind)
-    if kind == "hex":
+    if kind != "cubic":
         # the sites of the fluid's own lattice (anchored at lo) outside the box within h of it:
         # the walls continue the lattice, so a particle next to one sees a whole lattice
-        sites = lattice_points(lo - h, hi + h, lo, spacing, h, density_code)
+        sites = lattice_points(lo - h, hi + h, lo, spacing, h, density_code, kind)
         beyond = np.maximum(np.maximum(lo - sites, sites - hi), 0.0)
         near = np.sqrt((beyond * beyond).sum(axis=1)) < h
         outside = np.any(sites < lo, axis=1) | np.any(sites >= hi, axis=1)    # blocks: [lo, hi)

@@ -2,15 +2,17 @@
 the pressure-gradient normalisation so that a fluid at rest on that lattice is exactly at rest
 density and in exact force balance.
 
-The rest lattice is cubic (square in 2D) of the particle spacing, or in 2D hexagonal (the
-triangular lattice, ``lattice="hex"``): rows ``HEX_ROW`` × its nearest distance apart, every
-other row shifted by half a site, its nearest distance chosen so that its kernel sum is the
-square lattice's (``hex_spacing``: about 1.07 spacings at h = 2 spacings), so a particle has
-the same mass and a boundary particle the same volume on either. Why hexagonal: under pressure
-a square lattice is unstable to columns sliding past each other (with the spiky gradient's
-pair forces a column displaced by δ along itself feels a force along δ, not against it), and
-a still pool laid on it rearranges and never comes to rest; the hexagonal lattice is stable to
-every such shear (docs/stability.md, "Still water is not yet still")."""
+The rest lattice is cubic (square in 2D) of the particle spacing, or close-packed: in 2D
+hexagonal (the triangular lattice, ``lattice="hex"``: rows ``HEX_ROW`` × its nearest distance
+apart, every other row shifted by half a site), in 3D face-centred cubic (``lattice="fcc"``:
+the sites of a cubic lattice of side ``fcc_half`` whose indices sum to an even number). Each is
+sized so that its kernel sum is the cubic lattice's (``hex_spacing``: a nearest distance of
+about 1.07 spacings at h = 2 spacings), so a particle has the same mass and a boundary particle
+the same volume on any. Why close-packed: under pressure a square lattice is unstable to
+columns sliding past each other (with the spiky gradient's pair forces a column displaced by δ
+along itself feels a force along δ, not against it), and a still pool laid on it rearranges
+and never comes to rest; the close-packed lattices pull every such shear back
+(docs/stability.md, "Still water is not yet still")."""
 import functools
 import math
 
@@ -18,7 +20,8 @@ import numpy as np
 
 from .kernels import constants, density_constant
 
-LATTICES = ("cubic", "hex")
+LATTICES = ("cubic", "hex", "fcc")
+PACKED = {"hex": 2, "fcc": 3}        # the close-packed lattices and their dimension
 HEX_ROW = math.sqrt(3.0) / 2.0       # row distance of the triangular lattice / nearest distance
 
 
@@ -26,6 +29,8 @@ def lattice_sites(spacing, h, dim, kind="cubic", density_code=0):
     """Offsets (K, dim) and distances (K,) of the lattice sites within reach of one site."""
     if kind == "hex":
         return _hex_offsets(hex_spacing(spacing, h, density_code), h)
+    if kind == "fcc":
+        return _fcc_offsets(fcc_half(spacing, h, density_code), h)
     reach = int(math.ceil(h / spacing))
     axis = np.arange(-reach, reach + 1) * spacing
     grids = np.meshgrid(*([axis] * dim), indexing="ij")
@@ -41,6 +46,15 @@ def _hex_offsets(a, h):
     return offsets, np.sqrt((offsets * offsets).sum(axis=1))
 
 
+def _fcc_offsets(half, h):
+    reach = int(math.ceil(h / half)) + 1
+    idx = np.arange(-reach, reach + 1)
+    grids = np.meshgrid(idx, idx, idx, indexing="ij")
+    ijk = np.stack([g.ravel() for g in grids], axis=1)
+    offsets = half * ijk[ijk.sum(axis=1) % 2 == 0]
+    return offsets, np.sqrt((offsets * offsets).sum(axis=1))
+
+
 def _kernel_sum(r, h, dim, density_code):
     r2 = r * r
     if density_code == 0:
@@ -50,19 +64,33 @@ def _kernel_sum(r, h, dim, density_code):
     return float(density_constant(density_code, h, dim) * np.sum(t * t * t))
 
 
+def _matching(offsets, spacing, h, dim, density_code, lo, hi):
+    """The size in [lo, hi] × spacing at which ``offsets(size, h)``'s kernel sum is the cubic
+    lattice's: by bisection, to the last bits (the sum falls as the lattice widens)."""
+    target = lattice_kernel_sum(spacing, h, dim, density_code)
+    lo, hi = lo * spacing, hi * spacing
+    for _ in range(80):
+        size = 0.5 * (lo + hi)
+        if _kernel_sum(offsets(size, h)[1], h, dim, density_code) > target:
+            lo = size
+        else:
+            hi = size
+    return 0.5 * (lo + hi)
+
+
 @functools.lru_cache(maxsize=64)
 def hex_spacing(spacing: float, h: float, density_code: int = 0) -> float:
     """Nearest distance of the 2D hexagonal lattice whose kernel sum (``density_code``'s
-    kernel) equals the square lattice's of ``spacing``: by bisection, to the last bits."""
-    target = lattice_kernel_sum(spacing, h, 2, density_code)
-    lo, hi = 0.8 * spacing, 1.4 * spacing        # the sum falls as the lattice widens
-    for _ in range(80):
-        a = 0.5 * (lo + hi)
-        if _kernel_sum(_hex_offsets(a, h)[1], h, 2, density_code) > target:
-            lo = a
-        else:
-            hi = a
-    return 0.5 * (lo + hi)
+    kernel) equals the square lattice's of ``spacing``."""
+    return _matching(_hex_offsets, spacing, h, 2, density_code, 0.8, 1.4)
+
+
+@functools.lru_cache(maxsize=64)
+def fcc_half(spacing: float, h: float, density_code: int = 0) -> float:
+    """Half the cube side of the face-centred cubic lattice whose kernel sum equals the cubic
+    lattice's of ``spacing`` (its nearest distance is √2 times this; its planes along each
+    axis are this far apart)."""
+    return _matching(_fcc_offsets, spacing, h, 3, density_code, 0.6, 1.1)
 
 
 def lattice_kernel_sum(spacing: float, h: float, dim: int, density_code: int = 0,
@@ -74,15 +102,28 @@ def lattice_kernel_sum(spacing: float, h: float, dim: int, density_code: int = 0
 
 
 def row_distance(spacing, h, kind="cubic", density_code=0):
-    """Distance between the lattice's rows along y: the spacing, or the hexagonal rows'."""
-    return hex_spacing(spacing, h, density_code) * HEX_ROW if kind == "hex" else spacing
+    """Distance between the lattice's rows (planes) along y."""
+    if kind == "hex":
+        return hex_spacing(spacing, h, density_code) * HEX_ROW
+    if kind == "fcc":
+        return fcc_half(spacing, h, density_code)
+    return spacing
 
 
-def lattice_points(lo, hi, origin, spacing, h, density_code=0):
-    """The sites of the 2D hexagonal lattice anchored at ``origin`` (a domain's lower corner:
-    rows at origin_y + (j + ½) row distance, sites at origin_x + (i + ¼ + ½ (j mod 2)) nearest
-    distance, so that a wall at origin_x sees the rows end a quarter and three quarters of a
-    site from it) that lie in the box [lo, hi), rows bottom to top, each left to right."""
+def lattice_points(lo, hi, origin, spacing, h, density_code=0, kind="hex"):
+    """The sites of a close-packed lattice anchored at ``origin`` (a domain's lower corner)
+    that lie in the box [lo, hi). Hexagonal: rows at origin_y + (j + ½) row distance, sites at
+    origin_x + (i + ¼ + ½ (j mod 2)) nearest distance, so that a wall at origin_x sees the rows
+    end a quarter and three quarters of a site from it; rows bottom to top, each left to
+    right. FCC: origin + (ijk + ½) × ``fcc_half`` for i + j + k even."""
+    if kind == "fcc":
+        half = fcc_half(spacing, h, density_code)
+        axes = [np.arange(math.ceil((lo[d] - origin[d]) / half - 0.5 - 1e-9),
+                          math.floor((hi[d] - origin[d]) / half - 0.5 - 1e-9) + 1) for d in range(3)]
+        grids = np.meshgrid(*axes, indexing="ij")
+        ijk = np.stack([g.ravel() for g in grids], axis=1)
+        ijk = ijk[ijk.sum(axis=1) % 2 == 0]
+        return origin[:3] + (ijk + 0.5) * half
     a = hex_spacing(spacing, h, density_code)
     dy = a * HEX_ROW
     j = np.arange(math.ceil((lo[1] - origin[1]) / dy - 0.5 - 1e-9),
@@ -99,10 +140,10 @@ def lattice_points(lo, hi, origin, spacing, h, density_code=0):
 
 def block_points(lo, hi, origin, spacing, h, kind="cubic", density_code=0):
     """The rest lattice's sites in the box [lo, hi) (N, dim): the cubic lattice cell-centred
-    in the box itself, the hexagonal one anchored at ``origin`` (``lattice_points``). Empty
+    in the box itself, a close-packed one anchored at ``origin`` (``lattice_points``). Empty
     where the box is thinner than one spacing."""
-    if kind == "hex":
-        return lattice_points(lo, hi, origin, spacing, h, density_code)
+    if kind in PACKED:
+        return lattice_points(lo, hi, origin, spacing, h, density_code, kind)
     counts = [int(math.floor((hi[d] - lo[d]) / spacing + 1e-9)) for d in range(len(lo))]
     axes = [lo[d] + (np.arange(counts[d]) + 0.5) * spacing for d in range(len(lo))]
     grids = np.meshgrid(*axes, indexing="ij")
