@@ -5,6 +5,9 @@
     python -m demo.still_water --dim 3 --seconds 3
     python -m demo.still_water --average 0.5 --profile   # also the mean over the last 0.5 s
     python -m demo.still_water --lattice hex --wall-pressure   # hexagonal, DFSPH's wall pressure
+    python -m demo.still_water --lattice hex --solver dfsph --wall-pressure \
+        --option hold_surface=true --option tolerance=0.001 --option divergence_tolerance=0.001 \
+        --option max_iterations=1000 --option divergence_iterations=1000      # at rest
 
 The pool: 1 m wide, 0.5 m deep, 2 cm spacing (5 cm in 3D, 0.5 m deep along z), a plain
 ``add_block`` at rest (``--hydrostatic`` starts it hydrostatic instead; ``--lattice hex`` lays
@@ -21,6 +24,7 @@ that rings (WCSPH's vertical acoustic mode has a period of 4H/c, four frames her
 whatever phase it was caught in, and the mean tells that phase from a lasting error.
 """
 import argparse
+import json
 import time
 
 import numpy as np
@@ -118,6 +122,17 @@ def run(solver, dim=2, seconds=3.0, hydrostatic=False, average_seconds=0.0, **op
     return sim, first, measure(sim, laid), wall, average(readings) if readings else None
 
 
+def solver_option(text):
+    """("key", value) of a ``--option key=value`` (the value read as JSON: 0.01, true)."""
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise SystemExit(f"--option {text!r}: expected KEY=VALUE")
+    try:
+        return key, json.loads(value)
+    except json.JSONDecodeError:
+        raise SystemExit(f"--option {text!r}: {value!r} is not a JSON value") from None
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--solver", choices=SOLVERS, action="append",
@@ -129,6 +144,9 @@ def main(argv=None):
                         help="the rest lattice the block and walls are laid on (2D: hex too)")
     parser.add_argument("--wall-pressure", action="store_true",
                         help="DFSPH's walls push with the pressure extrapolated from the fluid")
+    parser.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
+                        help="a solver option for the solvers but WCSPH, VALUE in JSON "
+                             "(--solver dfsph --option hold_surface=true --option tolerance=0.001)")
     parser.add_argument("--profile", action="store_true", help="print the band profile")
     parser.add_argument("--average", type=float, default=0.0, metavar="S",
                         help="also print the figures averaged over the last S seconds")
@@ -140,8 +158,10 @@ def main(argv=None):
     print(f"{'solver':7s} {'particles':>9s} {'error':>7s} {'+floor':>7s} {'v p99':>9s} "
           f"{'v max':>9s} {'sunk':>8s} {'f1 v max':>9s} {'wall s':>7s}")
     for solver in args.solver or SOLVERS:
-        options = ({"solver_options": {"wall_pressure": True}}
-                   if args.wall_pressure and solver == "dfsph" else {})
+        chosen = dict(solver_option(text) for text in args.option) if solver != "wcsph" else {}
+        if args.wall_pressure and solver == "dfsph":
+            chosen["wall_pressure"] = True
+        options = {"solver_options": chosen} if chosen else {}
         sim, first, last, wall, mean = run(solver, args.dim, args.seconds, args.hydrostatic,
                                            args.average, lattice=args.lattice, **options)
         print(f"{solver:7s} {sim.count:9d} {last['error_pct']:6.2f}% {last['error_with_floor_pct']:6.2f}% "

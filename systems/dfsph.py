@@ -45,7 +45,7 @@ from systems.core.kernels import FASTMATH, fixed_order_mean
 from systems.core.pairs import PairData
 from systems.core.runtime import record_pass
 from systems.core.wall_pressure import push_from_walls, wall_pressures
-from systems.dfsph_kernels import PAIR_PASSES
+from systems.dfsph_kernels import DENSITY, DENSITY_HOLDING_SURFACE, DIVERGENCE, PAIR_PASSES
 from systems.integrate import predict_velocity
 
 
@@ -85,6 +85,10 @@ class DFSPH:
     # is unstable to shear under it (docs/stability.md); meant for lattice="hex"
     wall_pressure: bool = False
     wall_scratch: dict = field(default_factory=dict)
+    # the constant-density solve holds a free surface's top rows at their density instead of
+    # letting them settle into the rows below (dfsph_kernels.store_source): a still pool then
+    # keeps its rows, but water that is mostly surface stays as loose as it landed
+    hold_surface: bool = False
 
     def quality_ladder(self):
         """The frame budget's levels (engine/frame_budget.py): both tolerances doubled a level,
@@ -105,7 +109,7 @@ class DFSPH:
         return levels
 
     OPTIONS = ("tolerance", "max_iterations", "divergence_tolerance", "divergence_iterations",
-               "pair_data", "warm_start", "min_iterations", "wall_pressure")
+               "pair_data", "warm_start", "min_iterations", "wall_pressure", "hold_surface")
     # CFL on √(2 g H) + |v|max, not |v|max alone: measured here, a 1 m pool at 2 cm spacing
     # taking 1/120 s steps at rest went unstable within a second
     signal_speed_limited = True
@@ -127,8 +131,9 @@ class DFSPH:
                 setattr(s, key, checks.integer(key, options[key], minimum=1))
         if "pair_data" in options:
             s.pair_data = checks.boolean("pair_data", options["pair_data"])
-        if "wall_pressure" in options:
-            s.wall_pressure = checks.boolean("wall_pressure", options["wall_pressure"])
+        for key in ("wall_pressure", "hold_surface"):
+            if key in options:
+                setattr(s, key, checks.boolean(key, options[key]))
         if "warm_start" in options:
             s.warm_start = checks.number("warm_start", options["warm_start"], non_negative=True,
                                          maximum=1.0)
@@ -222,7 +227,7 @@ class DFSPHDivergence(esper.Processor):
             if dt <= 0.0:
                 continue
             s.divergence_iterations_used = solve(
-                *args, rho.data, s.factor, vel.data, f(dt), 0, s.divergence_tolerance, 1,
+                *args, rho.data, s.factor, vel.data, f(dt), DIVERGENCE, s.divergence_tolerance, 1,
                 s.divergence_iterations, s.kappa, s.kappa_sum, s.coefficient, s.error, None,
                 f(max_rate), phases,
                 boundary.velocity if boundary.moving else None,
@@ -249,7 +254,9 @@ class DFSPHPressure(esper.Processor):
                                  boundary.volume, bnbrs.index, bnbrs.count, f(kernel.h),
                                  f(kernel.spiky_grad), *s.pair_arrays(n=n),
                                  f(material.rest_density), rho.data, s.factor,
-                                 s.v_star, f(dt), 1, s.tolerance, s.min_iterations,
+                                 s.v_star, f(dt),
+                                 DENSITY_HOLDING_SURFACE if s.hold_surface else DENSITY,
+                                 s.tolerance, s.min_iterations,
                                  s.max_iterations, s.kappa, s.kappa_sum, s.coefficient, s.error,
                                  warm.data,
                                  f(material.rest_density * control.correction_speed / kernel.h

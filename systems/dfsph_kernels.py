@@ -75,12 +75,23 @@ def add_wall_divergence(pos, vel, i, b_pos, b_volume, b_index, b_count, h, c_gra
     return div
 
 
+# DENSITY_HOLDING_SURFACE's share of ρ0 above which a particle below ρ0 is held at its density:
+# a still pool's top rows read 0.88 ρ0 at h = 2 spacings; spray, further below, is left alone
+# (held too, the 5k dam break blew up when its wave hit the wall)
+HOLD_SHARE = 0.85
+DIVERGENCE, DENSITY, DENSITY_HOLDING_SURFACE = 0, 1, 2     # store_source's modes
+
+
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
 def store_source(i, rho_i, div, rest, rate, dt, density_mode, factor, kappa, error):
     """The error (density: ρ* − ρ0; divergence: Dρ/Dt · dt), clamped to [0, rate·dt], in units
-    of ``rest``, and the κ that removes it."""
+    of ``rest``, and the κ that removes it. DENSITY_HOLDING_SURFACE: a particle between
+    HOLD_SHARE ρ0 and ρ0 (at a free surface, where the kernel reaches past the water) is held
+    at its density, max(dt Dρ/Dt, 0), instead of being let settle to ρ0."""
     zero = as_type_of(0.0, dt)     # in the body's float type, as the scalars
-    if density_mode == 1:
+    if density_mode == DENSITY_HOLDING_SURFACE and as_type_of(HOLD_SHARE, dt) * rest < rho_i < rest:
+        e = min(max(dt * div, zero), rate * dt)                   # ρ* − ρᵢ
+    elif density_mode != DIVERGENCE:
         e = min(max(rho_i + dt * div - rest, zero), rate * dt)   # ρ* − ρ0
     else:
         e = min(max(div, zero), rate) * dt                        # Dρ/Dt · dt

@@ -166,3 +166,35 @@ def test_a_hex_pool_with_wall_pressure_meets_the_hydrostatic_targets():
     assert mean["error_pct"] < 1.0 and mean["error_with_floor_pct"] < 1.0
     below_top_two = [ratio for k, _, ratio in mean["bands"] if k >= 2]
     assert below_top_two == pytest.approx([1.0] * len(below_top_two), abs=0.03)
+
+
+def test_a_hex_pool_that_holds_its_surface_comes_to_rest():
+    """Issue 15's 2D targets all at once, with the surface held (DFSPH's ``hold_surface``: the
+    top rows, below ρ0 where the kernel reaches past the water, no longer sink into the rows
+    below), the walls' pressure and both solves converged: after 3 s the 99th percentile of
+    speed under 1 mm/s and the fastest under 5 mm/s, the surface within a tenth of a spacing
+    of where it was laid, the pool hydrostatic error under 1 % without and with the floor
+    layer, every band below the top two within 3 %."""
+    exact = {"tolerance": 0.001, "divergence_tolerance": 0.001, "max_iterations": 1000,
+             "divergence_iterations": 1000}
+    sim, held = _still("hex", 180, wall_pressure=True, hold_surface=True, **exact)
+    assert held["speed_p99"] < 1e-3 and held["speed_max"] < 5e-3
+    assert abs(held["sunk"]) < 0.1 * sim.spacing
+    assert held["error_pct"] < 1.0 and held["error_with_floor_pct"] < 1.0
+    below_top_two = [ratio for k, _, ratio in held["bands"] if k >= 2]
+    assert below_top_two == pytest.approx([1.0] * len(below_top_two), abs=0.03)
+    # without the hold the top rows settle: after 1 s the pool moves thirty times faster
+    _, settling = _still("hex", 60, wall_pressure=True, **exact)
+    assert settling["speed_p99"] > 10 * held["speed_p99"]
+
+
+def test_a_dam_break_that_holds_its_surface_stays_stable():
+    """Spray is not held (only particles above 0.85 ρ0): holding every particle below ρ0 blew
+    the 5k dam break up when its wave hit the far wall (1.8e6 m/s at 0.8 s)."""
+    from engine import scenes
+    sim = scenes.build("dam_break", particles=5000, solver="dfsph",
+                       solver_options={"hold_surface": True})
+    for _ in range(60):
+        sim.step(1 / 60)
+    assert np.isfinite(sim.positions).all()
+    assert np.linalg.norm(sim.velocities, axis=1).max() < 15.0
