@@ -99,7 +99,10 @@ def test_hex_is_2d_fcc_is_3d_and_a_lattice_is_one_of_the_three():
 
 
 def test_a_hex_snapshot_builds_a_hex_simulation():
-    sim = Simulation(domain=(1.0, 0.8), spacing=0.05, solver="dfsph", lattice="hex")
+    """…with the still-water options, and it goes on as the original (the walls' pressure is
+    worked out afresh each solve)."""
+    sim = Simulation(domain=(1.0, 0.8), spacing=0.05, solver="dfsph", lattice="hex",
+                     solver_options={"wall_pressure": True, "hold_surface": True})
     sim.add_block((0.0, 0.0), (1.0, 0.4))
     sim.step(1 / 60)
     again = build(Simulation, sim.snapshot())
