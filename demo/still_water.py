@@ -6,8 +6,7 @@
     python -m demo.still_water --average 0.5 --profile   # also the mean over the last 0.5 s
     python -m demo.still_water --lattice hex --wall-pressure   # hexagonal, DFSPH's wall pressure
     python -m demo.still_water --lattice hex --solver dfsph --wall-pressure \
-        --option hold_surface=true --option tolerance=0.001 --option divergence_tolerance=0.001 \
-        --option max_iterations=1000 --option divergence_iterations=1000      # at rest
+        --option hold_surface=true --option tolerance=0.001 --option max_iterations=1000  # at rest
 
 The pool: 1 m wide, 0.5 m deep, 2 cm spacing (5 cm in 3D, 0.5 m deep along z), a plain
 ``add_block`` at rest (``--hydrostatic`` starts it hydrostatic instead; ``--lattice hex`` lays

@@ -177,9 +177,8 @@ def test_a_hex_pool_that_holds_its_surface_comes_to_rest():
     below), the walls' pressure and both solves converged: after 3 s the 99th percentile of
     speed under 1 mm/s and the fastest under 5 mm/s, the surface within a tenth of a spacing
     of where it was laid, the pool hydrostatic error under 1 % without and with the floor
-    layer, every band below the top two within 3 %."""
-    exact = {"tolerance": 0.001, "divergence_tolerance": 0.001, "max_iterations": 1000,
-             "divergence_iterations": 1000}
+    layer, every band below the top two within 3 % (the divergence solve at its default)."""
+    exact = {"tolerance": 0.001, "max_iterations": 1000}
     sim, held = _still("hex", 180, wall_pressure=True, hold_surface=True, **exact)
     assert held["speed_p99"] < 1e-3 and held["speed_max"] < 5e-3
     assert abs(held["sunk"]) < 0.1 * sim.spacing
