@@ -324,7 +324,7 @@ def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_gr
         correct(*args, kappa, coef, vel, dt)
     if walls is not None:          # the warm start's wall pressure, and the hydrostatic step
         _push_walls(walls, pos, vel, n, b_pos, b_volume, b_index, b_count, kappa_sum,
-                    walls[3]["zeros"], rho, h, c_grad, rest_density, dt)
+                    walls[3]["zeros"], rho, h, c_grad, rest_density, dt, stored, b_pairs)
     iterations = 0
     while iterations < max_iterations:
         t0 = time.perf_counter()
@@ -337,7 +337,7 @@ def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_gr
         correct(*args, kappa, coef, vel, dt)
         if walls is not None:
             _push_walls(walls, pos, vel, n, b_pos, b_volume, b_index, b_count, kappa_sum, kappa,
-                        rho, h, c_grad, rest_density, dt)
+                        rho, h, c_grad, rest_density, dt, stored, b_pairs)
         _accumulate(kappa_sum, kappa, n)
         iterations += 1
         if record is not None:
@@ -348,7 +348,7 @@ def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_gr
 
 
 def _push_walls(walls, pos, vel, n, b_pos, b_volume, b_index, b_count, kappa_sum, kappa, rho, h,
-                c_grad, rest, dt):
+                c_grad, rest, dt, stored, b_pairs):
     """The walls' pressure from the total κ (κ_sum + κ), and its change since the last applied."""
     owner, accel, code, w = walls
     wall_pressures(pos, n, b_pos, owner, b_index, b_count, kappa_sum, kappa, rho, code, h, accel,
@@ -356,7 +356,7 @@ def _push_walls(walls, pos, vel, n, b_pos, b_volume, b_index, b_count, kappa_sum
     np.subtract(w["now"], w["applied"], out=w["change"])
     w["applied"][:] = w["now"]
     push_from_walls(pos, vel, n, b_pos, b_volume, b_index, b_count, h, c_grad, rest, w["change"],
-                    dt)
+                    dt, stored, b_pairs)
 
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)

@@ -200,3 +200,13 @@ def test_a_dam_break_that_holds_its_surface_stays_stable():
         sim.step(1 / 60)
     assert np.isfinite(sim.positions).all()
     assert np.linalg.norm(sim.velocities, axis=1).max() < 15.0
+
+
+def test_the_walls_push_reads_the_stored_wall_gradients_to_the_bit():
+    """With pair data the walls' push reads ∇Wᵢ_b the factor pass kept; without, it computes
+    them: the same state."""
+    states = []
+    for stored in (True, False):
+        sim, _ = _still("hex", 10, wall_pressure=True, pair_data=stored)
+        states.append(np.concatenate([sim.positions.ravel(), sim.velocities.ravel()]))
+    assert np.array_equal(states[0], states[1])

@@ -19,7 +19,8 @@ wall pressure follows each iteration's total κ; ``push_from_walls`` applies its
 import numba
 
 from .grid import neighbour
-from .kernels import FASTMATH, as_type_of, density_w, spiky_gradient_in
+from .kernels import FASTMATH, as_type_of, density_w
+from .pairs import gradient_again
 
 
 @numba.njit(cache=True)
@@ -53,18 +54,22 @@ def wall_pressures(pos, n, b_pos, b_owner, b_index, b_count, kappa, extra, rho, 
 
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
-def push_from_walls(pos, vel, n, b_pos, b_volume, b_index, b_count, h, c_grad, rest, change, dt):
+def push_from_walls(pos, vel, n, b_pos, b_volume, b_index, b_count, h, c_grad, rest, change, dt,
+                    stored, b_pairs):
     """vᵢ −= dt Σ_b ρ0 V_b change_b ∇Wᵢ_b: a change of the walls' p_b/ρ0² applied to the fluid
-    (gather form: row i writes only itself)."""
+    (gather form: row i writes only itself). ``stored``: ∇Wᵢ_b is read from the wall pair
+    data (systems/core/pairs.py) the solver's factor pass kept, not computed again."""
     dim = pos.shape[1]
     zero = as_type_of(0.0, h)
     for i in numba.prange(n):
         ax = zero
         ay = zero
         az = zero
+        base = b_pairs[0][i] if stored else 0
         for k in range(b_count[i]):
             b = neighbour(b_index, i, k)
-            gx, gy, gz = spiky_gradient_in(pos, i, b_pos, b, h, c_grad, dim)
+            gx, gy, gz = gradient_again(pos, i, b_pos, b, h, c_grad, stored, b_pairs[1], base + k,
+                                        dim)
             w = rest * b_volume[b] * as_type_of(change[b], h)
             ax += w * gx
             ay += w * gy
