@@ -176,3 +176,32 @@ def test_the_peer_benchmark_says_how_to_install_splishsplash_when_it_is_missing(
     monkeypatch.setattr(bench_peers, "available", lambda: False)
     with pytest.raises(SystemExit, match="pip install pysplishsplash"):
         bench_peers.run(rounds=1)
+
+
+def test_compile_times_count_a_kernel_and_its_helper_apart_and_its_passes():
+    import numba
+    from numba.core import event
+
+    from demo.bench_compile import CompileTimes
+
+    @numba.njit
+    def helper(x):
+        return x + 1.0
+
+    @numba.njit
+    def kernel(x):
+        return helper(x) * 2.0
+
+    times = CompileTimes()
+    with event.install_listener("numba:compile", times):
+        assert kernel(1.0) == 4.0
+    names = {name.rsplit(".", 1)[-1]: name for name in times.own}
+    assert set(names) == {"kernel", "helper"}
+    k, h = names["kernel"], names["helper"]
+    # the helper compiles inside the kernel: the kernel's total holds it, its own time does not
+    assert times.total[k] >= times.own[k] + times.own[h] - 1e-9
+    assert times.own[h] == times.total[h] > 0.0
+    assert [d.py_func.__name__ for d in times.top] == ["kernel"]
+    passes = times.passes()
+    assert "nopython_type_inference" in passes
+    assert sum(passes.values()) <= times.total[k] + 1e-6
