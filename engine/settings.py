@@ -11,7 +11,7 @@ import numpy as np
 
 from systems.core import checks
 from systems.core.kernels import DENSITY_KERNELS
-from systems.core.lattice import LATTICES, PACKED
+from systems.core.lattice import KERNEL_RADIUS, LATTICES, PACKED
 from systems.core.materials import FluidMaterial
 from systems.core.materials import material as resolve_material
 from systems.viscosity_force import VISCOSITY_SOLVERS
@@ -71,7 +71,8 @@ def resolve(dim, domain, spacing, solver, preset, h, material, gravity, cfl, max
     if np.any(box <= 0):
         raise ValueError(f"domain sizes must be > 0 m, got {box.tolist()}")
     spacing = checks.number("spacing", spacing, positive=True)
-    h = 2.0 * spacing if h is None else checks.number("h", h, positive=True)
+    checks.choice("lattice", lattice, LATTICES)
+    h = KERNEL_RADIUS[lattice] * spacing if h is None else checks.number("h", h, positive=True)
     if h < spacing:
         raise ValueError(f"h ({h} m) must be at least the spacing ({spacing} m)")
     if np.any(box < 2.0 * spacing):
@@ -125,7 +126,6 @@ def resolve(dim, domain, spacing, solver, preset, h, material, gravity, cfl, max
     if list_skin is None:
         list_skin = LIST_SKIN.get(solver, 0.0)
     list_skin = checks.number("list_skin", list_skin, non_negative=True, maximum=1.0)
-    checks.choice("lattice", lattice, LATTICES)
     if lattice in PACKED and PACKED[lattice] != dim:
         raise ValueError(f"lattice {lattice!r} is a {PACKED[lattice]}D lattice: a {dim}D body "
                          f"takes 'cubic' or {'hex' if dim == 2 else 'fcc'!r}")

@@ -43,7 +43,7 @@ class Simulation(GameAPI):
     ----------
     dim : 2 or 3.
     domain : box size per axis (metres), from the origin. Axis 1 (y) is up.
-    spacing : particle spacing of blocks (m). The kernel support h defaults to 2 × spacing.
+    spacing : particle spacing of blocks (m). h defaults to 2 × spacing (FCC: 2.15, core/lattice.py).
     solver : pressure solver, a key of ``engine.schedule.SOLVERS``: "wcsph", "dfsph" or
         "pbf", with that solver's own defaults.
     preset : "fast", "balanced" or "accurate" (engine.presets): a solver with its settings;

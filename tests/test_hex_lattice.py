@@ -9,8 +9,8 @@ from engine import Simulation, measures
 from engine.snapshot import build
 from systems.core.components import BoundaryParticles
 from systems.core.kernels import constants
-from systems.core.lattice import (fcc_half, hex_spacing, lattice_kernel_sum, lattice_sites,
-                                  spiky_gradient_normalisation)
+from systems.core.lattice import (KERNEL_RADIUS, fcc_half, hex_spacing, lattice_kernel_sum,
+                                  lattice_sites, shear_stiffness, spiky_gradient_normalisation)
 
 SPACING, H = 0.02, 0.04
 
@@ -188,6 +188,38 @@ def test_a_hex_pool_that_holds_its_surface_comes_to_rest():
     # without the hold the top rows settle: after 1 s the pool moves thirty times faster
     _, settling = _still("hex", 60, wall_pressure=True, **exact)
     assert settling["speed_p99"] > 10 * held["speed_p99"]
+
+
+def test_shear_waves_grow_on_the_cubic_lattices_and_on_fcc_at_two_spacings_only():
+    """Under a uniform pressure the spiky gradient's pair forces push a shear wave on the
+    square and the simple cubic lattice further (the column that slides, above), pull every
+    one back on the hexagonal lattice at h = 2 spacings, and on FCC only from about 2.05
+    spacings: at 2 a wave about 4.8 spacings long along a cube axis grows, the mode the 3D
+    pool showed. So FCC takes h = 2.15 spacings where h is not given."""
+    for dim in (2, 3):
+        assert shear_stiffness(1.0, 2.0, dim, "cubic") < -0.04
+    assert shear_stiffness(1.0, 2.0, 2, "hex") > 0.01
+    assert shear_stiffness(1.0, 2.0, 3, "fcc") < -0.003
+    assert KERNEL_RADIUS["fcc"] == 2.15 and shear_stiffness(1.0, 2.15, 3, "fcc") > 0.0
+    assert Simulation(dim=3, domain=(1, 1, 1), spacing=0.05, lattice="fcc").h == 0.05 * 2.15
+    assert Simulation(dim=3, domain=(1, 1, 1), spacing=0.05, lattice="fcc", h=0.1).h == 0.1
+    assert Simulation(dim=3, domain=(1, 1, 1), spacing=0.05).h == 0.1
+
+
+def test_a_3d_fcc_pool_converged_stays_still():
+    """The 3D pool (5 cm) on FCC at its h, with the walls' pressure, the surface held and the
+    density solve converged: after 2.5 s it moves at 10 mm/s at the 99th percentile (7.4 at
+    3 s, 3.9 at 5 s) and reads 0.86 %. At h = 2 spacings the same pool was calm for 1.5 s,
+    then a shear wave grew out of it (an up-down pattern alternating along z): 51 mm/s and
+    1.41 % at 2.5 s."""
+    sim = pool("dfsph", 3, lattice="fcc", solver_options={
+        "wall_pressure": True, "hold_surface": True, "tolerance": 0.001, "max_iterations": 1000})
+    laid = surface(sim)
+    for _ in range(150):
+        sim.step(1 / 60)
+    m = measure(sim, laid)
+    assert m["speed_p99"] < 0.015
+    assert m["error_pct"] < 1.0 and abs(m["sunk"]) < 0.1 * sim.spacing
 
 
 def test_a_dam_break_that_holds_its_surface_stays_stable():

@@ -23,6 +23,9 @@ from .kernels import constants, density_constant
 LATTICES = ("cubic", "hex", "fcc")
 PACKED = {"hex": 2, "fcc": 3}        # the close-packed lattices and their dimension
 HEX_ROW = math.sqrt(3.0) / 2.0       # row distance of the triangular lattice / nearest distance
+# h / spacing where Simulation is not given h: FCC at 2 spacings is (weakly) unstable to shear,
+# stable from 2.05 to 2.3, stiffest near 2.1 (``shear_stiffness``; docs/stability.md)
+KERNEL_RADIUS = {"cubic": 2.0, "hex": 2.0, "fcc": 2.15}
 
 
 def lattice_sites(spacing, h, dim, kind="cubic", density_code=0):
@@ -167,3 +170,35 @@ def spiky_gradient_normalisation(spacing: float, h: float, dim: int, density_cod
     # x_ij = x_i − x_j = −x; ∇W = −c (h − r)² x_ij / r;  (x_j − x_i)_0 ∇W_0 summed
     grad0 = c_grad * (h - r) ** 2 * x[:, 0] / r
     return float(volume * np.sum(x[:, 0] * grad0))
+
+
+def shear_stiffness(spacing: float, h: float, dim: int, kind: str = "cubic",
+                    density_code: int = 0, samples: int = 24) -> float:
+    """The rest lattice's least stiffness against shear waves under a uniform pressure, with
+    the spiky gradient's pair forces: below 0 the lattice is unstable (a still pool laid on it
+    rearranges), above 0 every shear wave is pulled back.
+
+    A pair force F = −A ∇W(xᵢⱼ) (A > 0, DFSPH's κ at rest) displaced by a wave uᵢ = e cos(k·xᵢ)
+    changes by −A M(k) e on each site, M(k) = Σⱼ H(xⱼ)(1 − cos k·xⱼ), H the Hessian of W; e is
+    pulled back where e·M e > 0. Shear waves (e across k) do not change the density to first
+    order, so no pressure solve sees them and the pair forces alone decide. Returned: the least
+    eigenvalue of M over the sampled waves k (a grid of ``samples`` per axis up to 1.5 π /
+    spacing, ``dim`` dimensions) and their polarisations across k, over Σⱼ |W'(rⱼ)|/rⱼ and
+    over min(|k| spacing, 1)², so long waves count as much as short ones."""
+    offsets, r = lattice_sites(spacing, h, dim, kind, density_code)
+    inside = (r > 0) & (r < h)
+    x, r = offsets[inside] / spacing, r[inside] / spacing
+    hh = h / spacing
+    d1, d2 = -3.0 * (hh - r) ** 2, 6.0 * (hh - r)      # W', W'' of (h − r)³ (the constant cancels)
+    unit = x / r[:, None]
+    hessian = ((d2 - d1 / r)[:, None, None] * unit[:, :, None] * unit[:, None, :]
+               + (d1 / r)[:, None, None] * np.eye(dim)[None])
+    axis = np.linspace(-1.5 * math.pi, 1.5 * math.pi, samples)
+    k = np.stack([g.ravel() for g in np.meshgrid(*([axis] * dim), indexing="ij")], axis=1)
+    k = k[np.linalg.norm(k, axis=1) > 1e-9]
+    m = np.einsum("pab,pk->kab", hessian, 1.0 - np.cos(x @ k.T))
+    values, vectors = np.linalg.eigh(m)
+    along = np.abs(np.einsum("ka,kai->ki", k / np.linalg.norm(k, axis=1)[:, None], vectors))
+    weight = np.minimum((k * k).sum(axis=1), 1.0)[:, None]
+    across = np.where(along < 0.7, values / weight, np.inf)
+    return float(across.min() / np.abs(d1 / r).sum())
