@@ -7,6 +7,8 @@
     python -m demo.still_water --lattice hex --wall-pressure   # hexagonal, DFSPH's wall pressure
     python -m demo.still_water --lattice hex --solver dfsph --wall-pressure \
         --option hold_surface=true --option tolerance=0.001 --option max_iterations=1000  # at rest
+    python -m demo.still_water --dim 3 --lattice fcc --xsph 0.06 --solver dfsph --wall-pressure \
+        --option hold_surface=true --option tolerance=0.001 --option max_iterations=1000  # 3D too
 
 The pool: 1 m wide, 0.5 m deep, 2 cm spacing (5 cm in 3D, 0.5 m deep along z), a plain
 ``add_block`` at rest (``--hydrostatic`` starts it hydrostatic instead; ``--lattice hex`` lays
@@ -146,12 +148,15 @@ def main(argv=None):
     parser.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
                         help="a solver option for the solvers but WCSPH, VALUE in JSON "
                              "(--solver dfsph --option hold_surface=true --option tolerance=0.001)")
+    parser.add_argument("--xsph", type=float, default=None, metavar="C",
+                        help="XSPH's strength (default: each solver's own, systems/xsph.py)")
     parser.add_argument("--profile", action="store_true", help="print the band profile")
     parser.add_argument("--average", type=float, default=0.0, metavar="S",
                         help="also print the figures averaged over the last S seconds")
     args = parser.parse_args(argv)
     print(f"still pool, {args.dim}D, {args.lattice} lattice"
-          f"{', DFSPH with wall pressure' if args.wall_pressure else ''}, "
+          f"{', DFSPH with wall pressure' if args.wall_pressure else ''}"
+          f"{f', XSPH {args.xsph:g}' if args.xsph is not None else ''}, "
           f"{'hydrostatic start' if args.hydrostatic else 'plain block'}, "
           f"{args.seconds:g} s of 1/60 s frames; errors in % of rho0 g H (median, middle 40 %)")
     print(f"{'solver':7s} {'particles':>9s} {'error':>7s} {'+floor':>7s} {'v p99':>9s} "
@@ -161,6 +166,8 @@ def main(argv=None):
         if args.wall_pressure and solver == "dfsph":
             chosen["wall_pressure"] = True
         options = {"solver_options": chosen} if chosen else {}
+        if args.xsph is not None:
+            options["xsph"] = args.xsph
         sim, first, last, wall, mean = run(solver, args.dim, args.seconds, args.hydrostatic,
                                            args.average, lattice=args.lattice, **options)
         print(f"{solver:7s} {sim.count:9d} {last['error_pct']:6.2f}% {last['error_with_floor_pct']:6.2f}% "
