@@ -206,20 +206,24 @@ def test_shear_waves_grow_on_the_cubic_lattices_and_on_fcc_at_two_spacings_only(
     assert Simulation(dim=3, domain=(1, 1, 1), spacing=0.05).h == 0.1
 
 
-def test_a_3d_fcc_pool_converged_stays_still():
-    """The 3D pool (5 cm) on FCC at its h, with the walls' pressure, the surface held and the
-    density solve converged: after 2.5 s it moves at 10 mm/s at the 99th percentile (7.4 at
-    3 s, 3.9 at 5 s) and reads 0.86 %. At h = 2 spacings the same pool was calm for 1.5 s,
-    then a shear wave grew out of it (an up-down pattern alternating along z): 51 mm/s and
-    1.41 % at 2.5 s."""
-    sim = pool("dfsph", 3, lattice="fcc", solver_options={
+def test_a_3d_fcc_pool_converged_meets_the_3d_targets():
+    """Issue 15's 3D targets: the 3D pool (5 cm) on FCC at its h, with the walls' pressure,
+    the surface held, the density solve converged and XSPH at 0.06: after 3 s it moves at
+    4.0 mm/s at the 99th percentile, reads 0.83 % without and with the floor layer, every
+    band below the top two within 0.973-1.013, its surface 0.07 mm from where it was laid. At
+    XSPH's default (0.02) it moves at 7.4 mm/s; at h = 2 spacings, with XSPH at 0.06, a shear
+    wave grows out of the calm after 1.5 s (28 mm/s and 1.44 % at 3 s)."""
+    sim = pool("dfsph", 3, lattice="fcc", xsph=0.06, solver_options={
         "wall_pressure": True, "hold_surface": True, "tolerance": 0.001, "max_iterations": 1000})
     laid = surface(sim)
-    for _ in range(150):
+    for _ in range(180):
         sim.step(1 / 60)
     m = measure(sim, laid)
-    assert m["speed_p99"] < 0.015
-    assert m["error_pct"] < 1.0 and abs(m["sunk"]) < 0.1 * sim.spacing
+    assert m["speed_p99"] < 5e-3
+    assert m["error_pct"] < 1.0 and m["error_with_floor_pct"] < 1.0
+    assert abs(m["sunk"]) < 0.1 * sim.spacing
+    below_top_two = [ratio for k, _, ratio in m["bands"] if k >= 2]
+    assert below_top_two == pytest.approx([1.0] * len(below_top_two), abs=0.03)
 
 
 def test_a_dam_break_that_holds_its_surface_stays_stable():
