@@ -89,6 +89,9 @@ class DFSPH:
     # letting them settle into the rows below (dfsph_kernels.store_source): a still pool then
     # keeps its rows, but water that is mostly surface stays as loose as it landed
     hold_surface: bool = False
+    # with wall_pressure: a wall above the water (its pressure not positive) does not push with
+    # the particle's own pressure either (systems/core/wall_pressure.py)
+    dry_walls: bool = False
 
     def quality_ladder(self):
         """The frame budget's levels (engine/frame_budget.py): both tolerances doubled a level,
@@ -109,7 +112,8 @@ class DFSPH:
         return levels
 
     OPTIONS = ("tolerance", "max_iterations", "divergence_tolerance", "divergence_iterations",
-               "pair_data", "warm_start", "min_iterations", "wall_pressure", "hold_surface")
+               "pair_data", "warm_start", "min_iterations", "wall_pressure", "hold_surface",
+               "dry_walls")
     # CFL on √(2 g H) + |v|max, not |v|max alone: measured here, a 1 m pool at 2 cm spacing
     # taking 1/120 s steps at rest went unstable within a second
     signal_speed_limited = True
@@ -131,7 +135,7 @@ class DFSPH:
                 setattr(s, key, checks.integer(key, options[key], minimum=1))
         if "pair_data" in options:
             s.pair_data = checks.boolean("pair_data", options["pair_data"])
-        for key in ("wall_pressure", "hold_surface"):
+        for key in ("wall_pressure", "hold_surface", "dry_walls"):
             if key in options:
                 setattr(s, key, checks.boolean(key, options[key]))
         if "warm_start" in options:
@@ -176,7 +180,8 @@ class DFSPH:
         scratch = self.wall_scratch
         if scratch.get("rows", (-1, -1)) != (m, n):
             scratch.update(rows=(m, n), applied=np.zeros(m), now=np.zeros(m), change=np.zeros(m),
-                           weighted=np.zeros(m), weights=np.zeros(m))
+                           weighted=np.zeros(m), weights=np.zeros(m), dry=np.zeros(m, np.bool_))
+        scratch["dry_walls"] = self.dry_walls
         if scratch.get("zeros") is None or len(scratch["zeros"]) < n or scratch["zeros"].dtype != self.kappa.dtype:
             scratch["zeros"] = np.zeros(max(n, 1), self.kappa.dtype)
         return (boundary.owner, np.asarray(accel, np.float64), kernel.density_code, scratch)
@@ -324,7 +329,7 @@ def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_gr
         correct(*args, kappa, coef, vel, dt)
     if walls is not None:          # the warm start's wall pressure, and the hydrostatic step
         _push_walls(walls, pos, vel, n, b_pos, b_volume, b_index, b_count, kappa_sum,
-                    walls[3]["zeros"], rho, h, c_grad, rest_density, dt, stored, b_pairs)
+                    walls[3]["zeros"], rho, h, c_grad, rest_density, dt, stored, b_pairs, coef)
     iterations = 0
     while iterations < max_iterations:
         t0 = time.perf_counter()
@@ -337,7 +342,7 @@ def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_gr
         correct(*args, kappa, coef, vel, dt)
         if walls is not None:
             _push_walls(walls, pos, vel, n, b_pos, b_volume, b_index, b_count, kappa_sum, kappa,
-                        rho, h, c_grad, rest_density, dt, stored, b_pairs)
+                        rho, h, c_grad, rest_density, dt, stored, b_pairs, coef)
         _accumulate(kappa_sum, kappa, n)
         iterations += 1
         if record is not None:
@@ -348,15 +353,16 @@ def solve(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_gr
 
 
 def _push_walls(walls, pos, vel, n, b_pos, b_volume, b_index, b_count, kappa_sum, kappa, rho, h,
-                c_grad, rest, dt, stored, b_pairs):
-    """The walls' pressure from the total κ (κ_sum + κ), and its change since the last applied."""
+                c_grad, rest, dt, stored, b_pairs, coef):
+    """The walls' pressure from the total κ (κ_sum + κ), and its change since the last applied;
+    the dry walls' share of the correction just applied with ``coef`` taken back."""
     owner, accel, code, w = walls
     wall_pressures(pos, n, b_pos, owner, b_index, b_count, kappa_sum, kappa, rho, code, h, accel,
-                   rest, w["weighted"], w["weights"], w["now"])
+                   rest, w["weighted"], w["weights"], w["now"], w["dry_walls"], w["dry"])
     np.subtract(w["now"], w["applied"], out=w["change"])
     w["applied"][:] = w["now"]
     push_from_walls(pos, vel, n, b_pos, b_volume, b_index, b_count, h, c_grad, rest, w["change"],
-                    dt, stored, b_pairs)
+                    dt, stored, b_pairs, coef, w["dry"])
 
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)

@@ -102,7 +102,7 @@ def test_a_hex_snapshot_builds_a_hex_simulation():
     """…with the still-water options, and it goes on as the original (the walls' pressure is
     worked out afresh each solve)."""
     sim = Simulation(domain=(1.0, 0.8), spacing=0.05, solver="dfsph", lattice="hex",
-                     solver_options={"wall_pressure": True, "hold_surface": True})
+                     solver_options={"wall_pressure": True, "hold_surface": True, "dry_walls": True})
     sim.add_block((0.0, 0.0), (1.0, 0.4))
     sim.step(1 / 60)
     again = build(Simulation, sim.snapshot())
@@ -204,6 +204,21 @@ def test_shear_waves_grow_on_the_cubic_lattices_and_on_fcc_at_two_spacings_only(
     assert Simulation(dim=3, domain=(1, 1, 1), spacing=0.05, lattice="fcc").h == 0.05 * 2.15
     assert Simulation(dim=3, domain=(1, 1, 1), spacing=0.05, lattice="fcc", h=0.1).h == 0.1
     assert Simulation(dim=3, domain=(1, 1, 1), spacing=0.05).h == 0.1
+
+
+def test_dry_walls_leave_a_converged_pool_still_from_its_first_frame():
+    """With DFSPH's ``dry_walls``, wall particles above the water (their extrapolated pressure
+    not positive) do not push with the fluid particle's own pressure (Akinci's term) either. With that push
+    the walls above the 2D pool pushed the surface particles next to them down and away, up to
+    21 mm/s in its first 30 frames (99th percentile up to 6.5 mm/s); without it the fastest
+    particle stays under 3.3 mm/s and the 99th percentile under 1.1 mm/s."""
+    sim = pool("dfsph", lattice="hex", xsph=0.06, solver_options={
+        "wall_pressure": True, "dry_walls": True, "hold_surface": True, "tolerance": 0.001,
+        "max_iterations": 1000})
+    for _ in range(30):
+        sim.step(1 / 60)
+        speed = np.linalg.norm(sim.velocities, axis=1)
+        assert speed.max() < 5e-3 and np.percentile(speed, 99) < 1.5e-3
 
 
 def test_a_3d_fcc_pool_converged_meets_the_3d_targets():

@@ -13,6 +13,13 @@ the extrapolated wall pressure both balance exactly.
 Only the box's walls (owner −1) carry it; obstacles and floating bodies keep Akinci's term
 (their reactions sum that term). ``accel`` is g − a_b, one vector for walls at rest.
 
+With ``dry_walls`` (DFSPH's option), a wall particle whose extrapolated pressure is not
+positive is dry: above the water, where a mirrored fluid would be air. It does not push with
+the fluid particle's own pressure either (Akinci's κᵢ term, which the solver's correction pass
+applies to every boundary particle, is taken back in ``push_from_walls``). With that term the
+walls above a still pool push the surface particles next to them down and away: the converged
+2D pool's first frames moved at up to 21 mm/s there, without it at 3.3 (docs/stability.md).
+
 In DFSPH's solves (``pressure`` in units of κ = p/ρ, so the walls get p_b/ρ0² = κ_b/ρ0) the
 wall pressure follows each iteration's total κ; ``push_from_walls`` applies its change.
 """
@@ -25,10 +32,11 @@ from .pairs import gradient_again
 
 @numba.njit(cache=True)
 def wall_pressures(pos, n, b_pos, b_owner, b_index, b_count, kappa, extra, rho, code, h, accel,
-                   rest, weighted, weights, out):
+                   rest, weighted, weights, out, dry_walls, dry):
     """out[b] = p_b / ρ0² of every boundary particle, p_b from the fluid's κ + extra (p = κρ)
-    as in the module docstring; 0 where no fluid is within h or b is not a wall. Serial over
-    the fluid rows, so the sums are in a fixed order (``weighted`` and ``weights`` scratch)."""
+    as in the module docstring; 0 where no fluid is within h or b is not a wall; dry[b] (with
+    ``dry_walls``): a wall whose p_b is not positive. Serial over the fluid rows, so the sums are in a fixed order
+    (``weighted`` and ``weights`` scratch)."""
     h2 = h * h
     dim = pos.shape[1]
     weighted[:] = 0.0
@@ -51,14 +59,17 @@ def wall_pressures(pos, n, b_pos, b_owner, b_index, b_count, kappa, extra, rho, 
     for b in range(out.shape[0]):
         p = weighted[b] / weights[b] if weights[b] > 0.0 else 0.0
         out[b] = max(p, 0.0) / (rest * rest)
+        dry[b] = dry_walls and b_owner[b] == -1 and p <= 0.0
 
 
 @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
 def push_from_walls(pos, vel, n, b_pos, b_volume, b_index, b_count, h, c_grad, rest, change, dt,
-                    stored, b_pairs):
-    """vᵢ −= dt Σ_b ρ0 V_b change_b ∇Wᵢ_b: a change of the walls' p_b/ρ0² applied to the fluid
-    (gather form: row i writes only itself). ``stored``: ∇Wᵢ_b is read from the wall pair
-    data (systems/core/pairs.py) the solver's factor pass kept, not computed again."""
+                    stored, b_pairs, coef, dry):
+    """vᵢ −= dt Σ_b ρ0 V_b (change_b − [b dry] coefᵢ) ∇Wᵢ_b: a change of the walls' p_b/ρ0²
+    applied to the fluid, and the dry walls' share of the correction just applied with
+    coefᵢ = κᵢ/ρᵢ taken back (gather form: row i writes only itself). ``stored``: ∇Wᵢ_b is
+    read from the wall pair data (systems/core/pairs.py) the solver's factor pass kept, not
+    computed again."""
     dim = pos.shape[1]
     zero = as_type_of(0.0, h)
     for i in numba.prange(n):
@@ -71,6 +82,8 @@ def push_from_walls(pos, vel, n, b_pos, b_volume, b_index, b_count, h, c_grad, r
             gx, gy, gz = gradient_again(pos, i, b_pos, b, h, c_grad, stored, b_pairs[1], base + k,
                                         dim)
             w = rest * b_volume[b] * as_type_of(change[b], h)
+            if dry[b]:
+                w -= rest * b_volume[b] * coef[i]
             ax += w * gx
             ay += w * gy
             az += w * gz
