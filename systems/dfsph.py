@@ -171,7 +171,8 @@ class DFSPH:
 
     def walls(self, boundary, kernel, accel, n, phases):
         """What ``solve`` needs to give the walls their extrapolated pressure (None without
-        ``wall_pressure``): scratch sized for ``boundary``, the fluid's n rows and ``accel``."""
+        ``wall_pressure``): scratch sized for ``boundary``, the fluid's n rows, ``accel`` and
+        ``dry_walls``."""
         if not self.wall_pressure:
             return None
         if phases is not None:
@@ -181,10 +182,10 @@ class DFSPH:
         if scratch.get("rows", (-1, -1)) != (m, n):
             scratch.update(rows=(m, n), applied=np.zeros(m), now=np.zeros(m), change=np.zeros(m),
                            weighted=np.zeros(m), weights=np.zeros(m), dry=np.zeros(m, np.bool_))
-        scratch["dry_walls"] = self.dry_walls
         if scratch.get("zeros") is None or len(scratch["zeros"]) < n or scratch["zeros"].dtype != self.kappa.dtype:
             scratch["zeros"] = np.zeros(max(n, 1), self.kappa.dtype)
-        return (boundary.owner, np.asarray(accel, np.float64), kernel.density_code, scratch)
+        return (boundary.owner, np.asarray(accel, np.float64), kernel.density_code, scratch,
+                self.dry_walls)
 
     def fit(self, capacity, dim, dtype):
         """Scratch arrays of at least ``capacity`` rows (grown, never shrunk) in the body's float
@@ -356,9 +357,9 @@ def _push_walls(walls, pos, vel, n, b_pos, b_volume, b_index, b_count, kappa_sum
                 c_grad, rest, dt, stored, b_pairs, coef):
     """The walls' pressure from the total κ (κ_sum + κ), and its change since the last applied;
     the dry walls' share of the correction just applied with ``coef`` taken back."""
-    owner, accel, code, w = walls
+    owner, accel, code, w, dry_walls = walls
     wall_pressures(pos, n, b_pos, owner, b_index, b_count, kappa_sum, kappa, rho, code, h, accel,
-                   rest, w["weighted"], w["weights"], w["now"], w["dry_walls"], w["dry"])
+                   rest, w["weighted"], w["weights"], w["now"], dry_walls, w["dry"])
     np.subtract(w["now"], w["applied"], out=w["change"])
     w["applied"][:] = w["now"]
     push_from_walls(pos, vel, n, b_pos, b_volume, b_index, b_count, h, c_grad, rest, w["change"],

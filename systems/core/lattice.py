@@ -24,7 +24,7 @@ LATTICES = ("cubic", "hex", "fcc")
 PACKED = {"hex": 2, "fcc": 3}        # the close-packed lattices and their dimension
 HEX_ROW = math.sqrt(3.0) / 2.0       # row distance of the triangular lattice / nearest distance
 # h / spacing where Simulation is not given h: FCC at 2 spacings is (weakly) unstable to shear,
-# stable from 2.05 to 2.3, stiffest near 2.1 (``shear_stiffness``; docs/stability.md)
+# stable from 2.05 to 2.3 (``shear_stiffness``; docs/stability.md)
 KERNEL_RADIUS = {"cubic": 2.0, "hex": 2.0, "fcc": 2.15}
 
 

@@ -35,8 +35,8 @@ def wall_pressures(pos, n, b_pos, b_owner, b_index, b_count, kappa, extra, rho, 
                    rest, weighted, weights, out, dry_walls, dry):
     """out[b] = p_b / ρ0² of every boundary particle, p_b from the fluid's κ + extra (p = κρ)
     as in the module docstring; 0 where no fluid is within h or b is not a wall; dry[b] (with
-    ``dry_walls``): a wall whose p_b is not positive. Serial over the fluid rows, so the sums are in a fixed order
-    (``weighted`` and ``weights`` scratch)."""
+    ``dry_walls``): a wall whose p_b is not positive. Serial over the fluid rows, so the sums
+    are in a fixed order (``weighted`` and ``weights`` scratch)."""
     h2 = h * h
     dim = pos.shape[1]
     weighted[:] = 0.0
