@@ -2,6 +2,7 @@
 
     python -m demo.bench_compile                        # the 20k pool's first rendered frame
     python -m demo.bench_compile --scene dam_break --particles 5000 --no-render --top 10
+    python -m demo.bench_compile --serial               # the same with the serial twins
 
 A fresh process with an empty numba cache (a private ``NUMBA_CACHE_DIR``) builds the scene,
 steps one 1/60 s frame and draws it at 1280×720, as ``python -m demo.bench --targets`` item 5
@@ -9,7 +10,9 @@ does; numba's event API (``numba.core.event``, event ``numba:compile``) times ev
 compilation in it. A kernel's own seconds exclude the functions compiled inside it (the helpers
 it calls, numba's overloads of builtins); its total includes them. The passes are numba's
 compiler passes summed over the top-level compilations, so nothing is counted twice; a
-parallel kernel's gufunc compiles inside ``native_parfor_lowering``.
+parallel kernel's gufunc compiles inside ``native_parfor_lowering``. ``--serial`` runs every
+kernel's serial twin instead (systems/core/parallel.py), as a game's first frames do while
+``engine.warm_up`` runs on a cold cache.
 """
 import argparse
 import json
@@ -56,12 +59,14 @@ class CompileTimes(event.Listener):
         return out
 
 
-def first_frame(scene, particles, render):
+def first_frame(scene, particles, render, serial=False):
     """In this process (its numba cache empty): the phases' seconds and the compile times."""
     times = CompileTimes()
     event.register("numba:compile", times)
     t0 = time.perf_counter()
     from engine import scenes      # here, timed: the parent and --help never load the engine
+    from systems.core import parallel
+    parallel.use_serial(serial)
     t1 = time.perf_counter()
     sim = scenes.build(scene, particles=particles)
     if render:
@@ -77,13 +82,14 @@ def first_frame(scene, particles, render):
                 own=times.own, total=times.total, passes=times.passes())
 
 
-def measure(scene="pool", particles=20000, render=True):
+def measure(scene="pool", particles=20000, render=True, serial=False):
     """``first_frame`` in a fresh process with an empty cache of its own."""
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache, SDL_VIDEODRIVER="dummy",
                    PYGAME_HIDE_SUPPORT_PROMPT="1")
         args = [sys.executable, "-m", "demo.bench_compile", "--scene", scene,
-                "--particles", str(particles), "--child"] + ([] if render else ["--no-render"])
+                "--particles", str(particles), "--child"] + ([] if render else ["--no-render"]) + (
+                ["--serial"] if serial else [])
         out = subprocess.run(args, env=env, check=True, capture_output=True, text=True).stdout
     return json.loads(out.strip().splitlines()[-1])
 
@@ -107,12 +113,15 @@ def main(argv=None):
     parser.add_argument("--particles", type=int, default=20000)
     parser.add_argument("--no-render", action="store_true", help="step only, draw nothing")
     parser.add_argument("--top", type=int, default=15, help="how many rows to print")
+    parser.add_argument("--serial", action="store_true",
+                        help="run the kernels' serial twins (a first frame under engine.warm_up)")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child:
-        print(json.dumps(first_frame(args.scene, args.particles, not args.no_render)))
+        print(json.dumps(first_frame(args.scene, args.particles, not args.no_render,
+                                     args.serial)))
         return
-    report(measure(args.scene, args.particles, not args.no_render), args.top)
+    report(measure(args.scene, args.particles, not args.no_render, args.serial), args.top)
 
 
 if __name__ == "__main__":

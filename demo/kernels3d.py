@@ -9,11 +9,13 @@ import math
 import numba
 import numpy as np
 
+from systems.core.parallel import parallel_kernel
+
 EMPTY = 1e30
 SOLID = 1e29                    # depth below this: water
 
 
-@numba.njit(parallel=True, fastmath=True, cache=True)
+@parallel_kernel(fastmath=True)
 def project(pos, vel, cam, radius, near, sx, sy, sz, sr, sv):
     """Particles → pixel centre (sx, sy), view depth sz, radius in pixels sr (0: not drawn)
     and speed sv."""
@@ -68,7 +70,7 @@ def bucket(sx, sy, sr, width, band, starts):
     return order
 
 
-@numba.njit(parallel=True, fastmath=True, cache=True)
+@parallel_kernel(fastmath=True)
 def splat(sx, sy, sz, sr, sv, phase, has_phase, radius, band, starts, order,
           depth, thick, speed, other, threads):
     """Each band of rows (one thread) clears its rows, then splats its particles as spheres:
@@ -116,7 +118,7 @@ def splat(sx, sy, sz, sr, sv, phase, has_phase, radius, band, starts, order,
                             other[y, x] += chord
 
 
-@numba.njit(parallel=True, fastmath=True, cache=True)
+@parallel_kernel(fastmath=True)
 def smooth(src, dst, tsrc, tdst, vertical, reach, mu, table):
     """One 1D pass of the narrow-range filter (Truong & Yuksel 2018) on depth, along rows or
     columns: a Gaussian over ``reach``/z pixels (``table[r]``: the weights of radius r)
@@ -182,7 +184,7 @@ def _pick(z, za, zb):
     return z, 0
 
 
-@numba.njit(parallel=True, fastmath=True, cache=True)
+@parallel_kernel(fastmath=True)
 def shade(depth, thick, speed, raw_thick, other, cam, bg, scale, shifts, look, colour, alpha,
           normal):
     """Normals from the smoothed depth, then per texel: Fresnel reflection of a sky
@@ -278,7 +280,7 @@ def shade(depth, thick, speed, raw_thick, other, cam, bg, scale, shifts, look, c
             alpha[y, x] = 1.0
 
 
-@numba.njit(parallel=True, fastmath=True, cache=True)
+@parallel_kernel(fastmath=True)
 def composite(colour, alpha, scale, pixels, shifts, amask, spans):
     """Upscale the shaded texels to the window bilinearly, weighted by coverage (premultiplied,
     so the edge fades into the background and no empty texel's colour bleeds in), and blend

@@ -24,6 +24,8 @@ import numba
 import numpy as np
 import pygame
 
+from systems.core.parallel import parallel_kernel
+
 SURFACE = (120, 205, 240)     # colour just under the free surface
 DEEP = (12, 48, 118)          # colour at DEPTH_PX below it
 RIM = (215, 245, 255)         # the bright line at the surface
@@ -157,7 +159,7 @@ def warm_up_kernels():
                             surface.get_rect())
 
 
-@numba.njit(parallel=True, fastmath=True, cache=True)
+@parallel_kernel(fastmath=True)
 def splat(pos, vel, to_cells, radius, weight, field, total, threshold, active, depth, room):
     """Each thread splats a slab of particles into its private field[t] (0: density,
     1: speed·density), only over the particles' bounding box; the copies are summed into
@@ -318,7 +320,7 @@ def bicubic(f, cy, cx, ty, tx):
     return acc
 
 
-@numba.njit(parallel=True, fastmath=True, cache=True)
+@parallel_kernel(fastmath=True)
 def shade(pixels, total, depth, active, cell, threshold, foam_lo, foam_scale, lut, run, strips):
     """Bilinear field → threshold → colour LUT, written into pixels[x, y]. Each thread takes
     vertical strips of whole field cells, rows top to bottom; ``run`` counts the water pixels

@@ -111,7 +111,7 @@ def cache_is_cold() -> bool:
     run, when a warm-up pays. Read from numba's cache index file, a detail of numba's; where
     that cannot be read, True."""
     try:
-        index = build_neighbour_lists._cache._cache_file._index_path  # type: ignore[attr-defined]
+        index = build_neighbour_lists.parallel._cache._cache_file._index_path  # type: ignore[attr-defined]
         return not os.path.exists(index)
     except AttributeError:
         return True

@@ -28,6 +28,7 @@ import numpy as np
 from systems.core import checks
 from systems.core.kernels import FASTMATH
 from systems.core.stages import SOURCES
+from systems.core.parallel import parallel_kernel
 from systems.impulse import drain_queue, enqueue
 
 
@@ -73,7 +74,7 @@ def _apply(fluid, pos, vel, items):
     add_blasts(pos.data, vel.data, fluid.count, centres, radii, strengths)
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+@parallel_kernel(fastmath=FASTMATH)
 def add_blasts(pos, vel, n, centres, radii, strengths):
     """vᵢ += s_k (1 − r/R_k) (xᵢ − c_k)/r for each queued blast k with 0 < r < R_k, in order."""
     dim = pos.shape[1]

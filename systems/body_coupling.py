@@ -36,6 +36,7 @@ from systems.core.grid import neighbour
 from systems.core.query import cell_volume_per_rest_volume
 from systems.core.kernels import COINCIDENT, FASTMATH, separation, spiky_grad_factor, viscosity_laplacian
 from systems.core.stages import CONSTRAINTS, FORCES
+from systems.core.parallel import parallel_kernel
 from systems.dfsph import DFSPH
 from systems.obstacle import shape_distance
 from systems.rigid_body import BODY_OWNER, EXTERNAL, KINEMATIC, RigidBodies
@@ -260,7 +261,7 @@ def local_distance(x, y, z, k, body_x, rot, kind, params, first, last, vertices)
             rot[2, 0] * nx + rot[2, 1] * ny + rot[2, 2] * nz)
 
 
-@numba.njit(parallel=True, cache=True)
+@parallel_kernel()
 def near_bodies(pos, n, body_x, radius, near):
     """nearᵢ = 1 where particle i is within some body's bounding circle or sphere (the only
     ones ``push_out`` must look at), in parallel."""

@@ -13,6 +13,7 @@ import numba
 
 from systems.core.components import Domain, Fluid, Position, Velocity, Walls
 from systems.core.kernels import FASTMATH
+from systems.core.parallel import parallel_kernel
 
 
 class Collision(esper.Processor):
@@ -26,7 +27,7 @@ class Collision(esper.Processor):
                              walls.friction)
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+@parallel_kernel(fastmath=FASTMATH)
 def collide_with_box(pos, vel, n, lo, hi, restitution, friction):
     dim = pos.shape[1]
     for i in numba.prange(n):

@@ -22,6 +22,7 @@ import numba
 from systems.core import components as c
 from systems.core.grid import neighbour
 from systems.core.kernels import FASTMATH, density_w_between
+from systems.core.parallel import parallel_kernel
 
 
 class Density(esper.Processor):
@@ -60,7 +61,7 @@ def wall_density(pos, i, b_pos, b_volume, b_index, b_count, code, h, h2):
     return wall
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+@parallel_kernel(fastmath=FASTMATH)
 def compute_density(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, code, h,
                     c_density, rest_density, rho):
     h2 = h * h
@@ -73,7 +74,7 @@ def compute_density(pos, mass, n, index, count, b_pos, b_volume, b_index, b_coun
         rho[i] = c_density * (fluid + rest_density * wall)
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+@parallel_kernel(fastmath=FASTMATH)
 def compute_density_phases(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, code,
                            h, c_density, phase, rest_density, rho):
     """ρᵢ = mᵢ Σⱼ W + ρ0ᵢ Σ_b V_b W (Solenthaler & Pajarola 2008); ``rest_density`` is the

@@ -45,6 +45,7 @@ from systems.core.kernels import FASTMATH, fixed_order_mean
 from systems.core.pairs import PairData
 from systems.core.runtime import record_pass
 from systems.core.wall_pressure import push_from_walls, wall_pressures
+from systems.core.parallel import parallel_kernel
 from systems.dfsph_kernels import DENSITY, DENSITY_HOLDING_SURFACE, DIVERGENCE, PAIR_PASSES
 from systems.integrate import predict_velocity
 
@@ -281,7 +282,7 @@ def _phases(ent):
     return None if phase is None else (phase.data, phase.rest_density)
 
 
-@numba.njit(parallel=True, cache=True)
+@parallel_kernel()
 def _accumulate(kappa_sum, kappa, n):
     for i in numba.prange(n):
         kappa_sum[i] += kappa[i]
@@ -366,7 +367,7 @@ def _push_walls(walls, pos, vel, n, b_pos, b_volume, b_index, b_count, kappa_sum
                     dt, stored, b_pairs, coef, w["dry"])
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+@parallel_kernel(fastmath=FASTMATH)
 def _warm_start(kappa, kappa_sum, warm, n, share, rho, mass, phased, coef):
     """κ from the share of the last solve's, and coef as the source pass would work it out."""
     for i in numba.prange(n):
@@ -375,7 +376,7 @@ def _warm_start(kappa, kappa_sum, warm, n, share, rho, mass, phased, coef):
         kappa_sum[i] = kappa[i]
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+@parallel_kernel(fastmath=FASTMATH)
 def _finish(vel, acc, gravity, rho, kappa_sum, n, dt, v_star, pressure):
     dim = vel.shape[1]
     for i in numba.prange(n):

@@ -20,6 +20,7 @@ import numba
 from systems.core.grid import neighbour
 from systems.core.kernels import FASTMATH, add_weighted, as_type_of, squared_norm
 from systems.core.pairs import gradient_again, gradient_kept
+from systems.core.parallel import parallel_kernel
 
 
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
@@ -115,7 +116,7 @@ def _pair_passes(DIM, STORED):
     (systems/pbf_kernels.py): 2D compiles no z term and no 3D branch, and a solve compiles
     only the passes of the pair data it has. The kernels keep their ``stored`` argument (the
     solve's signature), which must be the ``STORED`` their set was picked by."""
-    @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+    @parallel_kernel(fastmath=FASTMATH)
     def compute_factors(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad,
                         stored, pairs, b_pairs, rest_density, rho, factor):
         dim = DIM
@@ -142,7 +143,7 @@ def _pair_passes(DIM, STORED):
             factor[i] = rho[i] / denominator if denominator > as_type_of(1e-9, h) else zero
 
 
-    @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+    @parallel_kernel(fastmath=FASTMATH)
     def _source(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad, stored,
                 pairs, b_pairs, rest_density, rho, factor, vel, dt, density_mode, max_rate, kappa,
                 coef, error, b_vel, moving):
@@ -170,7 +171,7 @@ def _pair_passes(DIM, STORED):
             coef[i] = kappa[i] / rho[i]
 
 
-    @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+    @parallel_kernel(fastmath=FASTMATH)
     def _correct(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad, stored,
                  pairs, b_pairs, rest_density, rho, kappa, coef, vel, dt):
         """vᵢ −= dt [Σⱼ mⱼ (κᵢ/ρᵢ + κⱼ/ρⱼ) ∇Wᵢⱼ + Σ_b ρ0 V_b κᵢ/ρᵢ ∇Wᵢ_b], κ/ρ read from ``coef``.
@@ -197,7 +198,7 @@ def _pair_passes(DIM, STORED):
                 vel[i, 2] -= dt * az
 
 
-    @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+    @parallel_kernel(fastmath=FASTMATH)
     def compute_factors_phases(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h,
                                c_grad, stored, pairs, b_pairs, phase, rest_density, rho, factor):
         """αᵢ of a body of several materials (systems/dfsph.py's docstring)."""
@@ -230,7 +231,7 @@ def _pair_passes(DIM, STORED):
             factor[i] = rho[i] / denominator if denominator > as_type_of(1e-9, h) else zero
 
 
-    @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+    @parallel_kernel(fastmath=FASTMATH)
     def _source_phases(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad,
                        stored, pairs, b_pairs, phase, rest_density, rho, factor, vel, dt,
                        density_mode, max_rate, kappa, coef, error, b_vel, moving):
@@ -256,7 +257,7 @@ def _pair_passes(DIM, STORED):
             coef[i] = kappa[i] * mass[i] * mass[i] / rho[i]
 
 
-    @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+    @parallel_kernel(fastmath=FASTMATH)
     def _correct_phases(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad,
                         stored, pairs, b_pairs, phase, rest_density, rho, kappa, coef, vel, dt):
         """vᵢ −= dt [(1/mᵢ) Σⱼ (tᵢ + tⱼ) ∇Wᵢⱼ + ρ0ᵢ κᵢ/ρᵢ Σ_b V_b ∇Wᵢ_b], tᵢ = κᵢ mᵢ²/ρᵢ (Solenthaler &

@@ -38,6 +38,7 @@ from systems.core.components import Fluid, Position, StepControl, Velocity
 from systems.core.kernels import FASTMATH
 from systems.core.regions import inside, region as checked_region
 from systems.core.stages import SOURCES
+from systems.core.parallel import parallel_kernel
 
 
 @dataclass(eq=False)
@@ -112,7 +113,7 @@ def _apply(fluid, pos, vel, items):
     add_impulses(pos.data, vel.data, fluid.count, kinds, a, b, dv)
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+@parallel_kernel(fastmath=FASTMATH)
 def add_impulses(pos, vel, n, kinds, a, b, delta_v):
     """vᵢ += Δv_k for each queued impulse k whose region holds xᵢ, k in queue order."""
     dim = pos.shape[1]

@@ -13,6 +13,7 @@ import numba
 
 from systems.core.components import Acceleration, Fluid, Gravity, Position, StepControl, Velocity
 from systems.core.kernels import FASTMATH
+from systems.core.parallel import parallel_kernel
 
 
 class Integrate(esper.Processor):
@@ -25,7 +26,7 @@ class Integrate(esper.Processor):
                 pos.data, vel.data, acc.data, fluid.count, gravity.vector, dt)
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+@parallel_kernel(fastmath=FASTMATH)
 def symplectic_euler(pos, vel, acc, n, gravity, dt):
     dim = pos.shape[1]
     fastest2 = 0.0
@@ -46,7 +47,7 @@ def symplectic_euler(pos, vel, acc, n, gravity, dt):
     return math.sqrt(fastest2), math.sqrt(hardest2)
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+@parallel_kernel(fastmath=FASTMATH)
 def predict_velocity(vel, acc, gravity, n, dt, v_star):
     """v* = v + dt (a + g): the velocity Integrate would give now, for solvers that correct it
     first (DFSPH's pressure solve, implicit viscosity)."""
@@ -56,7 +57,7 @@ def predict_velocity(vel, acc, gravity, n, dt, v_star):
             v_star[i, d] = vel[i, d] + dt * (acc[i, d] + gravity[d])
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+@parallel_kernel(fastmath=FASTMATH)
 def max_speed(vel, n):
     """Largest |v| over rows 0..n-1 (a max: exact whatever the thread count)."""
     dim = vel.shape[1]

@@ -16,6 +16,7 @@ from systems.core.components import (BoundaryNeighbours, BoundaryParticles, Cell
                                FluidNeighbours, Kernel, ListSkin, ParticleArray, Position)
 from systems.core.grid import build_neighbour_lists, gather_rows, neighbour, sort_by_cell
 from systems.core.kernels import separation
+from systems.core.parallel import parallel_kernel
 
 
 class NeighbourGrid(esper.Processor):
@@ -93,7 +94,7 @@ def build_superset(skin, pos, n, boundary, grid, h):
     skin.builds += 1
 
 
-@numba.njit(parallel=True, cache=True)
+@parallel_kernel()
 def largest_move2(pos, ref, n):
     """max over rows of |pos − ref|² (a max: the same whatever the thread count)."""
     most = 0.0
@@ -106,7 +107,7 @@ def largest_move2(pos, ref, n):
     return most
 
 
-@numba.njit(parallel=True, cache=True)
+@parallel_kernel()
 def filter_within(pos, n, other, h2, s_index, s_count, index, count):
     """Row i's entries of the lists (s_index, s_count) that lie within h now, in their order;
     returns the longest (as build_neighbour_lists)."""

@@ -27,6 +27,7 @@ from systems.core import checks
 from systems.core.components import BoundaryParticles, CellGrid, Fluid, Position, Velocity
 from systems.core.stages import CONSTRAINTS, SOURCES
 from systems.core.boundary import resort as resort_boundary
+from systems.core.parallel import parallel_kernel
 
 CIRCLE, BOX, POLYGON = 0, 1, 2
 
@@ -294,7 +295,7 @@ def nearest_shape(x, y, z, dim, kinds, params, first, last, vertices):
     return which
 
 
-@numba.njit(parallel=True, cache=True)
+@parallel_kernel()
 def signed_distances(pos, n, kinds, params, first, last, vertices, out):
     dim = pos.shape[1]
     for i in numba.prange(n):
@@ -302,7 +303,7 @@ def signed_distances(pos, n, kinds, params, first, last, vertices, out):
         out[i] = nearest(pos[i, 0], pos[i, 1], z, dim, kinds, params, first, last, vertices)[0]
 
 
-@numba.njit(parallel=True, cache=True)
+@parallel_kernel()
 def push_out(pos, vel, n, dt, kinds, params, first, last, vertices, shape_velocity):
     """Put every particle found inside an obstacle back where it entered: on the segment from
     where it was this substep (x − dt·v, the integrator's own step) to where it is, found by

@@ -68,6 +68,7 @@ from systems.core.kernels import FASTMATH, density_w, fixed_order_mean
 from systems.core.lattice import lattice_sites, lattice_kernel_sum
 from systems.core.pairs import PairData
 from systems.core.runtime import record_pass
+from systems.core.parallel import parallel_kernel
 from systems.pbf_kernels import PAIR_PASSES
 
 
@@ -328,7 +329,7 @@ def rest_constraint_scale(kernel):
     return float(np.sum((volume * grad) ** 2))
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+@parallel_kernel(fastmath=FASTMATH)
 def predict_positions(pos, vel, acc, gravity, n, dt, lo, hi, x_star):
     dim = pos.shape[1]
     for i in numba.prange(n):
@@ -359,7 +360,7 @@ def land_on(x_star, prediction, acc, n, dt):
             acc[i, d] = a + (x_star[i, d] - x_start) / (dt * dt)
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+@parallel_kernel(fastmath=FASTMATH)
 def _finish(x_star, prediction, lam_sum, rho_star, order, acc, rest_density, n, dt, pressure,
             error):
     """λ and ρ* are in sorted order (row k belongs to particle order[k]): gathered back by
@@ -386,7 +387,7 @@ def finish(x_star, prediction, lam_sum, rho_star, order, acc, rest_density, n, d
     return 100.0 * fixed_order_mean(error, n)
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+@parallel_kernel(fastmath=FASTMATH)
 def _finish_phases(x_star, prediction, lam_sum, rho_star, order, acc, rest_body, phase,
                    rest_density, n, dt, pressure, error):
     """``_finish`` with each particle's own ρ0ᵢ (``phase`` in sorted order, like λ and ρ*)."""

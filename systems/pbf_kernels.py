@@ -19,6 +19,7 @@ from systems.core.grid import neighbour
 from systems.core.kernels import (FASTMATH, add_weighted, as_type_of, density_w_and_gradient,
                                   spiky_gradient_in, squared_norm)
 from systems.core.pairs import keep, kept_as_stored
+from systems.core.parallel import parallel_kernel
 
 
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
@@ -115,7 +116,7 @@ def _pair_passes(DIM, STORED):
     z term and no 3D branch, and a body compiles only the passes of its own ``pair_data``
     setting. With the dimension read from the arrays' shape, the λ pass read 91 ns a
     particle, with it constant 82 (stirred 20k pool, float32, same bits)."""
-    @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+    @parallel_kernel(fastmath=FASTMATH)
     def constraint_lambdas(x, mass, n, index, count, walls, h, code, c_density, c_grad, rest_density,
                            w_dq, tensile_k, pairs, b_pairs, eps, lam, lam_sum, rho_star, first):
         h2 = h * h
@@ -150,7 +151,7 @@ def _pair_passes(DIM, STORED):
             store_lambda(i, c, squared_norm(gx, gy, gz, dim) + squares, eps, lam, lam_sum, first)
 
 
-    @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+    @parallel_kernel(fastmath=FASTMATH)
     def apply_corrections(x, mass, n, index, count, walls, h, code, c_density, c_grad, rest_density,
                           w_dq, tensile_k, pairs, b_pairs, lam, lo, hi, cap, omega, out):
         """outᵢ = x*ᵢ + Δxᵢ. Jacobi: every Δx from the same x*, so the moved rows go to another
@@ -176,7 +177,7 @@ def _pair_passes(DIM, STORED):
             move(x, i, ax, ay, az, limit2, lo, hi, out, omega, dim)
 
 
-    @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+    @parallel_kernel(fastmath=FASTMATH)
     def constraint_lambdas_phases(x, mass, n, index, count, walls, h, code, c_density, c_grad,
                                   rest_body, phase, rest_density, w_dq, tensile_k, pairs, b_pairs,
                                   eps, lam, lam_sum, rho_star, first):
@@ -217,7 +218,7 @@ def _pair_passes(DIM, STORED):
             store_lambda(i, c, grad2, eps, lam, lam_sum, first)
 
 
-    @numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+    @parallel_kernel(fastmath=FASTMATH)
     def apply_corrections_phases(x, mass, n, index, count, walls, h, code, c_density, c_grad,
                                  rest_body, phase, rest_density, w_dq, tensile_k, pairs, b_pairs,
                                  lam, lo, hi, cap, omega, out):

@@ -34,6 +34,7 @@ from systems.core.components import (Acceleration, BoundaryNeighbours, BoundaryP
                                Pressure, Velocity, WCSPH)
 from systems.core.grid import neighbour
 from systems.core.kernels import COINCIDENT, FASTMATH, coincident_direction, separation, spiky_grad_factor
+from systems.core.parallel import parallel_kernel
 
 
 class PressureForce(esper.Processor):
@@ -133,7 +134,7 @@ def add_acceleration(acc, i, ax, ay, az, wall, bx, by, bz):
         acc[i, 2] += az + wall * bz
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+@parallel_kernel(fastmath=FASTMATH)
 def wcsph_pressure_force(pos, vel, mass, rho, n, index, count, b_pos, b_volume, b_index,
                          b_count, h, c_grad, rest_density, sound_speed, gamma, alpha,
                          pressure, term, acc):
@@ -165,7 +166,7 @@ def wcsph_pressure_force(pos, vel, mass, rho, n, index, count, b_pos, b_volume, 
         add_acceleration(acc, i, ax, ay, az, -rest_density * p_over_rho2, bx, by, bz)
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+@parallel_kernel(fastmath=FASTMATH)
 def wcsph_pressure_force_phases(pos, vel, mass, rho, n, index, count, b_pos, b_volume, b_index,
                                 b_count, h, c_grad, phase, rest_density, sound_speed, gamma,
                                 alpha, pressure, term, acc):

@@ -10,6 +10,7 @@ import numpy as np
 
 from systems.core.components import Acceleration, Fluid, Position, Stirrer, Velocity
 from systems.core.kernels import FASTMATH
+from systems.core.parallel import parallel_kernel
 
 MODES = {"push": 0, "attract": 1}
 
@@ -45,7 +46,7 @@ class Stir(esper.Processor):
                      stirrer.radius, stirrer.strength, MODES[stirrer.mode], acc.data)
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+@parallel_kernel(fastmath=FASTMATH)
 def stir(pos, vel, n, centre, velocity, radius, strength, mode, acc):
     dim = pos.shape[1]
     r2max = radius * radius

@@ -78,6 +78,7 @@ from systems.core.components import (Acceleration, CellGrid, Fluid, ListSkin, Ma
 from systems.core.grid import neighbour
 from systems.core.kernels import FASTMATH, constants, spiky_grad_factor, spiky_gradient
 from systems.core.stages import FORCES
+from systems.core.parallel import parallel_kernel
 from systems.neighbour_grid import fill_lists, unsorted_drift
 
 SUPPORT = 2.0          # the surface terms' kernel support, in units of h
@@ -243,7 +244,7 @@ class SurfaceTensionForce(esper.Processor):
             add_balanced(surface.data, mass.data, weight.data, n, acc.data)
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+@parallel_kernel(fastmath=FASTMATH)
 def surface_normals(pos, n, index, count, support, c_grad, volume, start, end, grad, normal,
                     weight):
     """grad[i] = ∇cᵢ = V Σⱼ ∇ᵢW(xᵢ − xⱼ); weight[i] = surface_weight(|∇cᵢ|); normal[i] =
@@ -275,7 +276,7 @@ def surface_normals(pos, n, index, count, support, c_grad, volume, start, end, g
             normal[i, 2] = gz * inv
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+@parallel_kernel(fastmath=FASTMATH)
 def curvature_force(pos, mass, n, index, count, support, c_grad, volume, sigma_c, max_curvature,
                     grad, normal, weight, surface):
     """κᵢ from the neighbours' normals, each weighted by its surface weight (module docstring,

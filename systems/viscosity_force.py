@@ -20,6 +20,7 @@ from systems.core import checks
 from systems.core.grid import neighbour
 from systems.core.kernels import FASTMATH, separation, viscosity_laplacian
 from systems.core.materials import pair_viscosity
+from systems.core.parallel import parallel_kernel
 from systems.viscosity_implicit import ImplicitViscosity, ViscousCorrection
 
 VISCOSITY_SOLVERS = ("auto", "explicit", "implicit")
@@ -64,7 +65,7 @@ class ViscosityForce(esper.Processor):
                                           phase.pair_viscosity, acc.data)
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+@parallel_kernel(fastmath=FASTMATH)
 def explicit_viscosity(pos, vel, mass, rho, n, index, count, h, c_lap, mu, acc):
     dim = pos.shape[1]
     for i in numba.prange(n):
@@ -86,7 +87,7 @@ def explicit_viscosity(pos, vel, mass, rho, n, index, count, h, c_lap, mu, acc):
             acc[i, 2] += s * az
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+@parallel_kernel(fastmath=FASTMATH)
 def explicit_viscosity_phases(pos, vel, mass, rho, n, index, count, h, c_lap, phase, pair_mu,
                               acc):
     """aᵢ += (1/ρᵢ) Σⱼ μᵢⱼ mⱼ (vⱼ − vᵢ)/ρⱼ ∇²W, μᵢⱼ = pair_mu[phase[i], phase[j]]."""

@@ -47,6 +47,7 @@ from systems.core.components import (Acceleration, BoundaryNeighbours, BoundaryP
 from systems.core.grid import neighbour
 from systems.core.kernels import FASTMATH, separation, spiky_grad_factor
 from systems.core.pairs import PairData
+from systems.core.parallel import parallel_kernel
 from systems.integrate import predict_velocity
 
 BLOCK = 256   # rows per partial sum of a dot product (fixed: sums must not follow the threads)
@@ -193,7 +194,7 @@ def write_row(i, m, vec, ox, oy, oz, d0, d1, d2, out, diag, want_diag, dot):
     return dot
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+@parallel_kernel(fastmath=FASTMATH)
 def apply_matrix(pos, mass, rho, n, index, count, bpos, bvol, bindex, bcount, h, c_grad, coeff,
                  vec, out, diag, want_diag, partial, stored, pairs, b_pairs):
     """out = A·vec with A = M + dt L (coeff = dt · 2(d+2) μ); also the Jacobi diagonal when
@@ -231,7 +232,7 @@ def apply_matrix(pos, mass, rho, n, index, count, bpos, bvol, bindex, bcount, h,
         partial[b, 0] = dot
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+@parallel_kernel(fastmath=FASTMATH)
 def apply_matrix_phases(pos, mass, rho, n, index, count, bpos, bvol, bindex, bcount, h, c_grad,
                         coeff, phase, pair_mu, vec, out, diag, want_diag, partial, stored, pairs,
                         b_pairs):
@@ -271,7 +272,7 @@ def apply_matrix_phases(pos, mass, rho, n, index, count, bpos, bvol, bindex, bco
         partial[b, 0] = dot
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+@parallel_kernel(fastmath=FASTMATH)
 def start(v_star, mass, n, ax, r, z, p, diag, partial):
     """r = M v* − A x (ax = A x), z = D⁻¹ r, p = z; partial sums of r·z and |M v*|²."""
     dim = v_star.shape[1]
@@ -291,7 +292,7 @@ def start(v_star, mass, n, ax, r, z, p, diag, partial):
         partial[b, 1] = bb
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+@parallel_kernel(fastmath=FASTMATH)
 def advance(n, alpha, x, r, z, p, ap, diag, partial):
     """x += α p, r −= α A p, z = D⁻¹ r; partial sums of r·z and r·r."""
     dim = x.shape[1]
@@ -310,7 +311,7 @@ def advance(n, alpha, x, r, z, p, ap, diag, partial):
         partial[b, 1] = rr
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+@parallel_kernel(fastmath=FASTMATH)
 def new_direction(n, beta, z, p):
     dim = z.shape[1]
     for i in numba.prange(n):
@@ -318,7 +319,7 @@ def new_direction(n, beta, z, p):
             p[i, d] = z[i, d] + beta * p[i, d]
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+@parallel_kernel(fastmath=FASTMATH)
 def hand_over(vel, n, x, gravity, inv_dt, acc):
     """aᵢ = (xᵢ − vᵢ)/dt − g: Integrate's v += dt (a + g) then lands on the solved velocity."""
     dim = vel.shape[1]

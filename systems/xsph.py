@@ -15,6 +15,7 @@ from systems.core.components import (Acceleration, Density, Fluid, FluidNeighbou
                                Position, Velocity)
 from systems.core.grid import neighbour
 from systems.core.kernels import FASTMATH, density_w, separation
+from systems.core.parallel import parallel_kernel
 
 
 @dataclass(eq=False)
@@ -38,7 +39,7 @@ class XSPHSmoothing(esper.Processor):
                            xsph.strength / dt, acc.data)
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+@parallel_kernel(fastmath=FASTMATH)
 def xsph_smoothing(pos, vel, mass, rho, n, index, count, h, code, c_density, rate, acc):
     h2 = h * h
     dim = pos.shape[1]

@@ -6,6 +6,7 @@ import numba.core.registry
 import pytest
 
 from engine import scenes
+from systems.core.parallel import ParallelKernel
 
 
 def signatures():
@@ -16,7 +17,7 @@ def signatures():
         if not name.startswith(("engine", "systems", "demo")) or module is None:
             continue
         for obj in vars(module).values():
-            if isinstance(obj, numba.core.registry.CPUDispatcher):
+            if isinstance(obj, (numba.core.registry.CPUDispatcher, ParallelKernel)):
                 out[f"{obj.py_func.__module__}.{obj.py_func.__qualname__}"] = len(obj.signatures)
     return out
 

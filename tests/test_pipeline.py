@@ -17,6 +17,7 @@ import systems.pressure_force
 import systems.viscosity_force
 from engine import Simulation, embed, materials, scenes
 from engine.reference import dam_break_time_scale, ritter_front_bound
+from systems.core.parallel import ParallelKernel
 from engine.schedule import substep_names
 
 SYSTEMS = ["neighbour_grid", "density", "viscosity_force", "pressure_force", "integrate",
@@ -111,12 +112,15 @@ def test_state_is_bit_identical_with_one_and_two_threads(solver):
         assert np.array_equal(a, b)
 
 
+KERNEL_TYPES = (numba.core.registry.CPUDispatcher, ParallelKernel)
+
+
 def test_a_second_scene_compiles_nothing():
     first = scenes.dam_break(spacing=0.1, solver="wcsph")
     first.step(1 / 60)
     kernels = [obj for mod in (systems.density, systems.pressure_force, systems.viscosity_force,
                                systems.integrate, systems.collision, systems.core.grid)
-               for obj in vars(mod).values() if isinstance(obj, numba.core.registry.CPUDispatcher)]
+               for obj in vars(mod).values() if isinstance(obj, KERNEL_TYPES)]
     before = {k: len(k.signatures) for k in kernels}
     second = scenes.pool_at_rest(spacing=0.04, width=1.3, solver="wcsph")
     second.add_particles([[0.3, 1.0]])           # grows capacity

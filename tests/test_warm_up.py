@@ -18,6 +18,7 @@ import json, sys
 import numba
 from demo.render import warm_up_kernels
 from engine import scenes
+from systems.core.parallel import ParallelKernel
 sim = scenes.build("pool", particles=300)
 sim.step(1 / 60)
 warm_up_kernels()
@@ -27,7 +28,7 @@ for name, module in list(sys.modules.items()):
     if not (name.startswith("systems") or name == "demo.render"):
         continue
     for attr in vars(module).values():
-        if isinstance(attr, numba.core.registry.CPUDispatcher):
+        if isinstance(attr, (numba.core.registry.CPUDispatcher, ParallelKernel)):
             hits += sum(attr.stats.cache_hits.values())
             if sum(attr.stats.cache_misses.values()):
                 missed.append(f"{name}.{attr.__name__}")

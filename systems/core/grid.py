@@ -14,6 +14,7 @@ import numba
 import numpy as np
 
 from .kernels import separation
+from .parallel import parallel_kernel
 
 # dtype of cell starts, sort scratch and sorted order: int32 halves 20 bytes a particle of
 # int64, and 2³¹ cells or particles is more than any box this engine can hold in memory
@@ -39,7 +40,7 @@ def cell_coords(pos, i, origin, inv_cell, dims):
     return ix, iy, iz
 
 
-@numba.njit(parallel=True, cache=True)
+@parallel_kernel()
 def assign_cells(pos, n, origin, inv_cell, dims, cell):
     """cell[i] = the grid cell of row i (parallel: each row writes only its own entry)."""
     nx = dims[0]
@@ -95,7 +96,7 @@ def scatter_rows(src, order, n, dst):
     _scatter_words(words(src), order, n, words(dst))
 
 
-@numba.njit(parallel=True, cache=True)
+@parallel_kernel()
 def _gather_words(a, order, n, b):
     """Element by element: a row assignment would compile numba's shape checks and their
     error strings, seconds of a cold start."""
@@ -106,7 +107,7 @@ def _gather_words(a, order, n, b):
             b[k, d] = a[i, d]
 
 
-@numba.njit(parallel=True, cache=True)
+@parallel_kernel()
 def _scatter_words(a, order, n, b):
     width = a.shape[1]
     for k in numba.prange(n):
@@ -115,7 +116,7 @@ def _scatter_words(a, order, n, b):
             b[i, d] = a[k, d]
 
 
-@numba.njit(parallel=True, cache=True)
+@parallel_kernel()
 def build_neighbour_lists(pos, n, other, other_start, origin, inv_cell, dims, h2, index, count,
                           drift=0.0):
     """For each of the n rows of ``pos``, the rows j of ``other`` (sorted by cell, cells given by

@@ -20,6 +20,7 @@ import numpy as np
 from .kernels import FASTMATH, constants, density_w
 from .lattice import lattice_kernel_sum
 from .regions import inside
+from .parallel import parallel_kernel
 
 
 @functools.lru_cache(maxsize=64)
@@ -192,7 +193,7 @@ def wetness_at(qx, qy, qz, own, pos, mass, phase, rest, start, order, indirect, 
     return min(max(wet_scale * total, 0.0), 1.0)
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+@parallel_kernel(fastmath=FASTMATH)
 def sample_points(points, pos, mass, rho, vel, prs, phase, rest, start, order, indirect,
                   n_sorted, n, origin, inv_cell, dims, reach, code, h, lo, hi, wet_scale,
                   density, velocity, pressure, wetness):
@@ -261,7 +262,7 @@ def column_wetness(qx, y, qz, pos, mass, phase, rest, start, order, indirect, n_
                       n, origin, inv_cell, dims, reach, h, lo, hi, wet_scale)
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+@parallel_kernel(fastmath=FASTMATH)
 def surface_columns(columns, pos, mass, phase, rest, start, order, indirect, n_sorted, n,
                     origin, inv_cell, dims, reach, h, lo, hi, wet_scale, step, tolerance,
                     height):

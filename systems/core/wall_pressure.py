@@ -28,6 +28,7 @@ import numba
 from .grid import neighbour
 from .kernels import FASTMATH, as_type_of, density_w
 from .pairs import gradient_again
+from .parallel import parallel_kernel
 
 
 @numba.njit(cache=True)
@@ -62,7 +63,7 @@ def wall_pressures(pos, n, b_pos, b_owner, b_index, b_count, kappa, extra, rho, 
         dry[b] = dry_walls and b_owner[b] == -1 and p <= 0.0
 
 
-@numba.njit(parallel=True, fastmath=FASTMATH, cache=True)
+@parallel_kernel(fastmath=FASTMATH)
 def push_from_walls(pos, vel, n, b_pos, b_volume, b_index, b_count, h, c_grad, rest, change, dt,
                     stored, b_pairs, coef, dry):
     """vᵢ −= dt Σ_b ρ0 V_b (change_b − [b dry] coefᵢ) ∇Wᵢ_b: a change of the walls' p_b/ρ0²
