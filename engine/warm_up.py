@@ -26,6 +26,18 @@ write the same cache entry, which numba replaces whole. So a warm-up can only sa
 child runs with one numba thread (``FLOT_THREADS=1``): the code numba compiles is the same
 for any thread count, and the game keeps the other cores.
 
+Serial first. On a cold cache (``cache_is_cold()``) the warm-up also makes this process run
+the serial twin of every parallel kernel not yet cached, until the child ends
+(systems/core/parallel.py). A twin compiles in about half the time and gives the same bits,
+so the game's first frames come sooner, at one thread, and nothing it computes changes. The
+child compiles the parallel kernels, in the order above, until the game runs its first twin:
+the game tells it so on the child's stdin. A game behind a long loading screen thus gets
+parallel kernels only. From that moment the child compiles the twins of what is not cached
+yet, in the same order, so that the game and the child split that work. Then it compiles
+the remaining parallel kernels. When it ends, a thread of this process switches the kernels
+back to parallel, and they load from the cache. ``serial_first=False`` keeps the parallel
+kernels throughout.
+
 ``python -c "import engine; engine.warm_up('pool', preset='fast').wait()"`` does the same from
 a shell (an install script, a game's launcher).
 """
@@ -35,8 +47,10 @@ import json
 import os
 import subprocess
 import sys
+import threading
 import time
 
+from systems.core import parallel
 from systems.core.grid import build_neighbour_lists
 
 from . import scenes
@@ -84,11 +98,14 @@ class WarmUp:
         return self.process.stderr.read().decode(errors="replace")
 
 
-def warm_up(scene: str = "pool", /, *, also: tuple[str, ...] = (), **overrides) -> WarmUp:
+def warm_up(scene: str = "pool", /, *, also: tuple[str, ...] = (), serial_first: bool = True,
+            **overrides) -> WarmUp:
     """Start compiling the kernels of ``scenes.build(scene, **overrides)`` in a background
     process (at ``SMALL`` particles where the scene's builder takes ``particles``), and of the
     ``also`` functions ("module:function", called first). The overrides must be JSON
-    (numbers, strings, lists); the arguments are checked here, before it starts."""
+    (numbers, strings, lists); the arguments are checked here, before it starts. With
+    ``serial_first`` on a cold cache, this process runs the kernels' serial twins until the
+    warm-up ends (the module's docstring)."""
     known = set(scenes.names())
     if scene not in known and not str(scene).endswith(".toml"):
         raise ValueError(f"unknown scene {scene!r}; known: {sorted(known)}")
@@ -99,11 +116,47 @@ def warm_up(scene: str = "pool", /, *, also: tuple[str, ...] = (), **overrides) 
         encoded = json.dumps(overrides)
     except TypeError as e:
         raise TypeError(f"warm_up: the overrides must be JSON values ({e})") from None
+    serial = bool(serial_first) and cache_is_cold()
     env = dict(os.environ, FLOT_THREADS="1")
     code = "import sys; from engine.warm_up import run; run(*sys.argv[1:])"
-    process = subprocess.Popen([sys.executable, "-c", code, str(scene), encoded, *also],
-                               env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    process = subprocess.Popen([sys.executable, "-c", code, str(scene), encoded,
+                                "serial" if serial else "parallel", *also], env=env,
+                               stdin=subprocess.PIPE if serial else subprocess.DEVNULL,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    if serial:
+        _hold_serial(process)
     return WarmUp(process, time.perf_counter())
+
+
+_serial_holds = 0                  # warm-ups running that keep this process's kernels serial
+_holds_lock = threading.Lock()
+
+
+def _hold_serial(process: subprocess.Popen) -> None:
+    """Run the serial twins until ``process`` ends (the last of such warm-ups, if several)."""
+    global _serial_holds
+    with _holds_lock:
+        _serial_holds += 1
+        parallel.use_serial(True, on_twin=lambda: _tell(process))
+
+    def release():
+        global _serial_holds
+        process.wait()
+        with _holds_lock:
+            _serial_holds -= 1
+            if _serial_holds == 0:
+                parallel.use_serial(False)
+
+    threading.Thread(target=release, name="flot-warm-up-watch", daemon=True).start()
+
+
+def _tell(process: subprocess.Popen) -> None:
+    """Tell the child that the game runs twins now (it may have ended: then nothing)."""
+    try:
+        process.stdin.write(b"\n")
+        process.stdin.flush()
+    except (OSError, ValueError):
+        pass
 
 
 def cache_is_cold() -> bool:
@@ -117,12 +170,40 @@ def cache_is_cold() -> bool:
         return True
 
 
-def run(scene: str, encoded: str, *also: str) -> None:
+def run(scene: str, encoded: str, mode: str, *also: str) -> None:
     """The child's work: the ``also`` functions, then the scene (``encoded``: its overrides as
-    JSON) built small, its substep's systems in reverse order, and two frames."""
+    JSON) built small, its substep's systems in reverse order, and two frames. Where ``mode``
+    is "serial", the game may say on stdin that it runs twins: then all of it again with the
+    twins of what is not cached yet, and once more for the rest in parallel."""
+    if mode != "serial":
+        for _ in _compile(scene, encoded, also):
+            pass
+        return
+    waits = threading.Event()
+    threading.Thread(target=lambda: sys.stdin.buffer.read(1) and waits.set(),
+                     daemon=True).start()
+    steps = _compile(scene, encoded, also)
+    for _ in steps:
+        if waits.is_set():
+            steps.close()
+            break
+    else:
+        return                      # every parallel kernel compiled before the game needed one
+    parallel.use_serial(True)
+    for _ in _compile(scene, encoded, also):
+        pass
+    parallel.use_serial(False)
+    for _ in _compile(scene, encoded, also):
+        pass
+
+
+def _compile(scene: str, encoded: str, also: tuple):
+    """Run the ``also`` functions and the scene small, as ``run`` says; yields between steps."""
     for name in also:
+        yield
         module, function = name.split(":")
         getattr(importlib.import_module(module), function)()
+    yield
     overrides = json.loads(encoded)
     builder = scenes.SCENES.get(scene)
     if builder is not None and "particles" in inspect.signature(builder).parameters:
@@ -130,17 +211,23 @@ def run(scene: str, encoded: str, *also: str) -> None:
     sim = scenes.build(scene, **overrides)
     # a system of several kernels compiles them in reverse too (PBF's passes)
     backwards = [type(s) for s in sim.processor.systems if hasattr(type(s), "compile_backwards")]
-    for cls in backwards:
-        cls.compile_backwards = True
-    for system in reversed(sim.processor.systems):
-        try:          # out of order a system may meet what it never does (ρ = 0): compiled anyway
-            sim.tick(system.name, 1 / 120)
-        except (ArithmeticError, ValueError):
-            pass
-    for cls in backwards:
-        cls.compile_backwards = False
-    sim.close()
+    try:
+        for cls in backwards:
+            cls.compile_backwards = True
+        for system in reversed(sim.processor.systems):
+            yield
+            try:      # out of order a system may meet what it never does (ρ = 0): compiled anyway
+                sim.tick(system.name, 1 / 120)
+            except (ArithmeticError, ValueError):
+                pass
+    finally:
+        for cls in backwards:
+            cls.compile_backwards = False
+        sim.close()
     sim = scenes.build(scene, **overrides)        # a state the systems ran in order
-    for _ in range(2):
-        sim.step(1 / 60)
-    sim.close()
+    try:
+        for _ in range(2):
+            yield
+            sim.step(1 / 60)
+    finally:
+        sim.close()
