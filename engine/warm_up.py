@@ -16,7 +16,7 @@ own kernels), then one substep's systems in reverse order (``sim.tick``; out of 
 system may raise, after its kernel compiled), then two frames of a new copy (``sim.step``)
 for whatever that left. A system with several large kernels compiles them in reverse as
 well (``compile_backwards``: PBF's correction pass and finish before its λ pass). Where the
-two meet, both compile the same kernel.
+two meet, both compile the same kernel (with serial twins, below, the game waits instead).
 
 A process, not a thread: numba compiles while holding the GIL, so a thread would stall the
 game's loading screen, where a process leaves it its own core. When the game's Simulation first
@@ -30,13 +30,17 @@ Serial first. On a cold cache (``cache_is_cold()``) the warm-up also makes this 
 the serial twin of every parallel kernel not yet cached, until the child ends
 (systems/core/parallel.py). A twin compiles in about half the time and gives the same bits,
 so the game's first frames come sooner, at one thread, and nothing it computes changes. The
-child compiles the parallel kernels, in the order above, until the game runs its first twin:
-the game tells it so on the child's stdin. A game behind a long loading screen thus gets
-parallel kernels only. From that moment the child compiles the twins of what is not cached
-yet, in the same order, so that the game and the child split that work. Then it compiles
-the remaining parallel kernels. When it ends, a thread of this process switches the kernels
-back to parallel, and they load from the cache. ``serial_first=False`` keeps the parallel
-kernels throughout.
+child then works in three passes:
+- It waits ``GAME_STARTS_S`` for the game's first twin (the game says so on the child's
+  stdin). If none comes, it compiles the parallel kernels in the order above until one
+  comes: a game behind a long loading screen thus finds parallel kernels.
+- Then the twins of what is not cached yet, in the same order, so that the game and the
+  child split that work. It claims each twin while compiling it, and the game waits for a
+  claimed twin instead of compiling it too.
+- Then the remaining parallel kernels.
+When it ends, a thread of this process switches the kernels back to parallel, and they load
+from the cache. ``serial_first=False`` keeps the parallel kernels throughout; so does a warm
+cache.
 
 ``python -c "import engine; engine.warm_up('pool', preset='fast').wait()"`` does the same from
 a shell (an install script, a game's launcher).
@@ -56,6 +60,9 @@ from systems.core.grid import build_neighbour_lists
 from . import scenes
 
 SMALL = 1000            # particles of the warmed-up scene, where its builder takes a count
+# how long the child waits for the game's first twin before it compiles parallel kernels: a
+# game that steps at once runs one sooner (the 20k pool: 1.0–1.3 s after warm_up())
+GAME_STARTS_S = 2.0
 
 
 class WarmUp:
@@ -137,7 +144,8 @@ def _hold_serial(process: subprocess.Popen) -> None:
     global _serial_holds
     with _holds_lock:
         _serial_holds += 1
-        parallel.use_serial(True, on_twin=lambda: _tell(process))
+        parallel.use_serial(True, on_twin=lambda: _tell(process),
+                            wait_for=(process.pid, lambda: process.poll() is None))
 
     def release():
         global _serial_holds
@@ -173,8 +181,7 @@ def cache_is_cold() -> bool:
 def run(scene: str, encoded: str, mode: str, *also: str) -> None:
     """The child's work: the ``also`` functions, then the scene (``encoded``: its overrides as
     JSON) built small, its substep's systems in reverse order, and two frames. Where ``mode``
-    is "serial", the game may say on stdin that it runs twins: then all of it again with the
-    twins of what is not cached yet, and once more for the rest in parallel."""
+    is "serial", the three passes of the module's docstring."""
     if mode != "serial":
         for _ in _compile(scene, encoded, also):
             pass
@@ -182,14 +189,15 @@ def run(scene: str, encoded: str, mode: str, *also: str) -> None:
     waits = threading.Event()
     threading.Thread(target=lambda: sys.stdin.buffer.read(1) and waits.set(),
                      daemon=True).start()
-    steps = _compile(scene, encoded, also)
-    for _ in steps:
-        if waits.is_set():
-            steps.close()
-            break
-    else:
-        return                      # every parallel kernel compiled before the game needed one
-    parallel.use_serial(True)
+    if not waits.wait(GAME_STARTS_S):
+        steps = _compile(scene, encoded, also)
+        for _ in steps:
+            if waits.is_set():
+                steps.close()
+                break
+        else:
+            return                  # every parallel kernel compiled before the game needed one
+    parallel.use_serial(True, claim=True)
     for _ in _compile(scene, encoded, also):
         pass
     parallel.use_serial(False)
@@ -199,10 +207,7 @@ def run(scene: str, encoded: str, mode: str, *also: str) -> None:
 
 def _compile(scene: str, encoded: str, also: tuple):
     """Run the ``also`` functions and the scene small, as ``run`` says; yields between steps."""
-    for name in also:
-        yield
-        module, function = name.split(":")
-        getattr(importlib.import_module(module), function)()
+    yield from _call(also)
     yield
     overrides = json.loads(encoded)
     builder = scenes.SCENES.get(scene)
@@ -231,3 +236,11 @@ def _compile(scene: str, encoded: str, also: tuple):
             sim.step(1 / 60)
     finally:
         sim.close()
+
+
+def _call(also: tuple):
+    """Call each "module:function" of ``also``; yields before each."""
+    for name in also:
+        yield
+        module, function = name.split(":")
+        getattr(importlib.import_module(module), function)()

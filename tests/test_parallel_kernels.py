@@ -4,6 +4,8 @@ import json
 import os
 import subprocess
 import sys
+import threading
+import time
 
 import numba
 import numpy as np
@@ -94,6 +96,33 @@ def test_while_serial_a_kernel_compiled_in_parallel_keeps_it(serial_off):
     assert build_neighbour_lists.parallel.signatures
     assert build_neighbour_lists.run is build_neighbour_lists.parallel
     sim.close()
+
+
+def test_a_claimed_twin_is_waited_for_not_compiled_twice(tmp_path):
+    index = str(tmp_path / "cache" / "k_serial-1.py311.nbi")
+    claim = index + ".claim"
+    seen = []
+
+    def twin(x):                       # stands for the twin's compile: the claim is up meanwhile
+        seen.append(open(claim).read())
+        return 2 * x
+
+    assert parallel._claimed(index, twin, (21,)) == 42
+    assert seen == [str(os.getpid())] and not os.path.exists(claim)
+    # the other process: it waits while the claimer lives and the index is missing
+    with open(claim, "w") as f:
+        f.write("12345")
+    threading.Timer(0.2, lambda: open(index, "w").close()).start()
+    t0 = time.perf_counter()
+    parallel._wait_for_claim(index, 12345, lambda: True)
+    assert os.path.exists(index) and time.perf_counter() - t0 >= 0.15
+    os.remove(index)
+    t0 = time.perf_counter()
+    parallel._wait_for_claim(index, 999, lambda: True)        # someone else's (stale) claim
+    parallel._wait_for_claim(index, 12345, lambda: False)     # the claimer has ended
+    os.remove(claim)
+    parallel._wait_for_claim(index, 12345, lambda: True)      # no claim at all
+    assert time.perf_counter() - t0 < 0.1 and not os.path.exists(index)
 
 
 def test_parallel_kernel_sets_parallel_and_cache_itself():

@@ -22,9 +22,15 @@ on which runs, or when the switch comes. The same holds for the thread count.
 The twin has a cache file of its own: its qualified name ends in ``_serial``. numba's cache
 index keys on the function's name and bytecode, not on its ``parallel`` flag, so without
 that the two would overwrite each other's entries.
+
+Two processes that compile twins at once (a game and its warm-up) split the work rather than
+compile one twin twice. The one that ``claim``s writes a claim file beside the twin's cache
+index while it compiles, holding its process id. The other one ``wait_for``s that process:
+it waits for a claimed twin to reach the cache instead of compiling it too.
 """
 import functools
 import os
+import time
 import types
 import weakref
 
@@ -34,6 +40,8 @@ _kernels: "weakref.WeakSet[ParallelKernel]" = weakref.WeakSet()   # factories ma
 _serial = False
 _keep_cached = True
 _on_twin: list = []             # called once each, when a kernel first runs its twin
+_claim = False                  # mark the twins this process compiles
+_wait_for = None                # (process id, alive()) of a process whose claims are waited for
 
 
 class ParallelKernel:
@@ -53,21 +61,26 @@ class ParallelKernel:
         twin otherwise (and whoever waits for that is told)."""
         if _keep_cached and self.parallel_is_cached():
             self.run = self.parallel
-        else:
-            self.run = self.serial
-            while _on_twin:
-                _on_twin.pop()()
-        return self.run(*args)
+            return self.run(*args)
+        self.run = twin = self.serial
+        while _on_twin:
+            _on_twin.pop()()
+        index = _index_path(twin)
+        if index is None or os.path.exists(index):
+            return twin(*args)
+        if _wait_for is not None:
+            _wait_for_claim(index, *_wait_for)
+        elif _claim:
+            return _claimed(index, twin, args)
+        return twin(*args)
 
     def parallel_is_cached(self) -> bool:
         """Whether the parallel self is compiled in this process, or numba's cache holds it
         for some signature (its index file, a detail of numba's)."""
         if self.parallel.signatures:
             return True
-        try:
-            return os.path.exists(self.parallel._cache._cache_file._index_path)
-        except AttributeError:
-            return False
+        index = _index_path(self.parallel)
+        return index is not None and os.path.exists(index)
 
     @property
     def serial(self):
@@ -90,6 +103,45 @@ class ParallelKernel:
         return getattr(self.parallel, name)
 
 
+def _index_path(dispatcher):
+    """The path of a dispatcher's numba cache index (a detail of numba's), or None."""
+    try:
+        return dispatcher._cache._cache_file._index_path
+    except AttributeError:
+        return None
+
+
+def _claimed(index: str, twin, args):
+    """Call ``twin`` (it compiles), with a claim file beside its index meanwhile."""
+    claim = index + ".claim"
+    try:
+        os.makedirs(os.path.dirname(claim), exist_ok=True)
+        with open(claim, "x") as f:
+            f.write(str(os.getpid()))
+    except OSError:                 # claimed already, or no room to write: just compile
+        return twin(*args)
+    try:
+        return twin(*args)
+    finally:
+        try:
+            os.remove(claim)
+        except OSError:
+            pass
+
+
+def _wait_for_claim(index: str, pid: int, alive) -> None:
+    """While the process ``pid`` claims the twin of ``index`` and lives, wait for the index."""
+    claim = index + ".claim"
+    while alive() and not os.path.exists(index):
+        try:
+            with open(claim) as f:
+                if f.read() != str(pid):
+                    return          # no claim, a stale one, or one being written
+        except OSError:
+            return
+        time.sleep(0.01)
+
+
 def parallel_kernel(**options):
     """``@parallel_kernel(fastmath=...)``: ``numba.njit(parallel=True, cache=True, **options)``
     with a serial twin (see the module's docstring)."""
@@ -98,13 +150,16 @@ def parallel_kernel(**options):
     return lambda func: ParallelKernel(func, options)
 
 
-def use_serial(on: bool, *, keep_cached: bool = True, on_twin=None) -> None:
+def use_serial(on: bool, *, keep_cached: bool = True, on_twin=None, claim: bool = False,
+               wait_for=None) -> None:
     """Run every parallel kernel's serial twin (True) or its parallel self (False), from the
     next call on. Kernels made later follow the same choice. With ``keep_cached``, a kernel
     whose parallel self is compiled or cached keeps it. ``on_twin()`` is called once, when
-    the first kernel runs its twin."""
-    global _serial, _keep_cached
+    the first kernel runs its twin. ``claim`` and ``wait_for`` (a process id and a function
+    saying whether that process is alive) are the module docstring's."""
+    global _serial, _keep_cached, _claim, _wait_for
     _serial, _keep_cached = bool(on), bool(keep_cached)
+    _claim, _wait_for = (bool(claim), wait_for) if _serial else (False, None)
     if not _serial:
         _on_twin.clear()
     elif on_twin is not None:
