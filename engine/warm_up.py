@@ -49,6 +49,7 @@ import importlib
 import inspect
 import json
 import os
+import signal
 import subprocess
 import sys
 import threading
@@ -186,6 +187,8 @@ def run(scene: str, encoded: str, mode: str, *also: str) -> None:
         for _ in _compile(scene, encoded, also):
             pass
         return
+    # stop() terminates the child: exit through the finally blocks, which drop its claims
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(1))
     waits = threading.Event()
     threading.Thread(target=lambda: sys.stdin.buffer.read(1) and waits.set(),
                      daemon=True).start()

@@ -170,3 +170,23 @@ def test_a_warm_up_on_a_cold_cache_runs_the_twins_until_it_ends(tmp_path):
                          capture_output=True, text=True).stdout
     seen = json.loads(out.strip().splitlines()[-1])
     assert seen == dict(during=False, stepped_serial=False, ok=True, after=False), seen
+
+
+STOPPED_EARLY = """
+import time
+import engine
+from engine import scenes
+warming = engine.warm_up("pool", particles=200)
+scenes.build("pool", particles=300).step(1 / 60)      # the game runs twins: the child does too
+time.sleep(1.0)
+warming.stop()
+"""
+
+
+@pytest.mark.slow
+def test_a_warm_up_stopped_while_compiling_leaves_no_claim(tmp_path):
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), PYTHONPATH=ROOT)
+    subprocess.run([sys.executable, "-c", STOPPED_EARLY], env=env, check=True)
+    assert list(tmp_path.rglob("*_serial-*.nbi")), "the child compiled no twin: nothing tested"
+    assert not list(tmp_path.rglob("*.claim"))
+
