@@ -14,9 +14,10 @@ parallel kernels. A game's first frames then compile only the twins of what is n
 yet. When the warm-up ends, the kernels go back to parallel, which loads from the cache in
 milliseconds.
 
-The twin is bit-identical to the parallel kernel. Every kernel is gather-form (no ``prange``
-reduction), and FASTMATH allows no reassociation or contraction. So a state does not depend
-on which runs, or when the switch comes. The same holds for the thread count.
+The twin is bit-identical to the parallel kernel. Every kernel gives the same bits for any
+thread count: it is gather-form, and its only ``prange`` reductions are maxima and minima,
+exact in any order. FASTMATH allows no reassociation or contraction, so LLVM cannot reorder
+the serial loop either. A state thus does not depend on which runs, or when the switch comes.
 ``python tests/state_digests.py`` reads the same 27 lines with every kernel serial.
 
 The twin has a cache file of its own: its qualified name ends in ``_serial``. numba's cache
