@@ -11,9 +11,10 @@ import numba
 import numpy as np
 import pytest
 
-from engine import scenes
+from engine import Simulation, scenes
 from systems.core import parallel
 from systems.core.grid import build_neighbour_lists
+from systems.viscosity_implicit import ImplicitViscosity
 from systems.core.parallel import ParallelKernel, parallel_kernel
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -123,6 +124,40 @@ def test_a_claimed_twin_is_waited_for_not_compiled_twice(tmp_path):
     os.remove(claim)
     parallel._wait_for_claim(index, 12345, lambda: True)      # no claim at all
     assert time.perf_counter() - t0 < 0.1 and not os.path.exists(index)
+
+
+@parallel_kernel()
+def _halved(a, out):
+    for i in numba.prange(a.shape[0]):
+        out[i] = 0.5 * a[i]
+
+
+@numba.njit
+def _halved_twice(a, out):
+    _halved(a, out)
+    _halved(out.copy(), out)
+
+
+def test_an_njit_caller_calls_the_parallel_kernel(serial_off):
+    out = np.zeros(3)
+    _halved_twice(np.array([4.0, 8.0, 12.0]), out)
+    assert out.tolist() == [1.0, 2.0, 3.0]
+    assert _halved.parallel.signatures and _halved._twin is None     # compiled in the caller
+    # implicit viscosity's CG calls its kernels so: honey gives the same bits serial
+    states = []
+    for serial in (False, True):
+        parallel.use_serial(serial, keep_cached=False)
+        sim = Simulation(dim=2, domain=(1.0, 0.8), spacing=0.05, solver="dfsph",
+                         material="honey", viscosity=False)
+        sim.add_block((0.0, 0.0), (0.4, 0.5))
+        sim.add_effect("viscosity", solver="implicit")
+        for _ in range(3):
+            sim.step(1 / 60)
+        assert sim.component(ImplicitViscosity).iterations > 0     # the CG ran
+        states.append(state(sim))
+        sim.close()
+    for a, b in zip(*states):
+        assert np.array_equal(a, b)
 
 
 def test_parallel_kernel_sets_parallel_and_cache_itself():

@@ -98,6 +98,12 @@ class ParallelKernel:
     def __call__(self, *args):
         return self.run(*args)
 
+    @property
+    def _numba_type_(self):
+        """What numba sees where an njit function calls this kernel (implicit viscosity's CG
+        loop does): the parallel dispatcher. Compiled code does not switch to the twin."""
+        return self.parallel._numba_type_
+
     def __getattr__(self, name):
         if name in ("parallel", "_twin", "_func", "_options", "run"):   # not yet set
             raise AttributeError(name)
