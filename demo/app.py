@@ -19,6 +19,7 @@ import pygame
 from engine import Simulation, scenes
 from engine.bodies import world_outline
 from engine.replay import InputLog, Player
+from systems.core.parallel import serial_in_use
 from systems.obstacle import BOX, CIRCLE, Obstacles
 from systems.stir_sweep import StirPath  # noqa: F401  (the --stir path; demo.app.StirPath)
 
@@ -121,15 +122,12 @@ class DemoApp:
         self.stir_path = stir_path
         self.view_choice = view        # None (3D scenes in 3D), "2d" or "3d"
         self.view3d = None
-        self.paused = False
-        self.show_hud = True
-        self.running = True
+        self.paused, self.show_hud, self.running = False, True, True
         self.stir_radius = 0.25
         self.stir_mode = None          # "push" | "attract" while a button is held
         self.grab = Grab()             # a floating body held by the left button
         self.stir_at = self.stir_last = None
-        self.frame_ms = []
-        self.player = None
+        self.frame_ms, self.player = [], None
         self.inputs_path, self.inputs = record_inputs, None
         if replay is not None:
             self.player = Player(InputLog.load(replay), Simulation)
@@ -311,13 +309,14 @@ class DemoApp:
 
     def draw_hud(self):
         """Two lines in the strip above the tank (the camera keeps the water below it)."""
-        ms = self.frame_ms[-30:]
+        ms, sim = self.frame_ms[-30:], self.sim
         fps = 1000.0 / (sum(ms) / len(ms)) if ms else 0.0
-        sim = self.sim
-        top = (f"{self.label}  ·  {sim.count} particles  ·  {sim.solver}  ·  {fps:4.1f} fps  ·  "
-               f"t = {sim.time:5.2f} s" + ("  ·  slow motion" if sim.last_step.slow_motion else "")
-               + (f"  ·  budget {sim.budget_ms:g} ms, quality {sim.last_step.quality}" if sim.budget_ms else "")
-               + ("  ·  asleep" if sim.last_step.asleep else "") + ("  ·  paused" if self.paused else ""))
+        flags = [("slow motion", sim.last_step.slow_motion), ("asleep", sim.last_step.asleep),
+                 ("paused", self.paused), ("warming up: serial kernels", serial_in_use())]
+        top = "  ·  ".join([f"{self.label}", f"{sim.count} particles", sim.solver, f"{fps:4.1f} fps",
+                            f"t = {sim.time:5.2f} s"]
+                           + ([f"budget {sim.budget_ms:g} ms, quality {sim.last_step.quality}"]
+                              if sim.budget_ms else []) + [name for name, on in flags if on])
         systems = "  ".join(f"{k} {v:.1f}" for k, v in sim.timings.items())
         bottom = f"ms per frame: {systems}"
         if self.screen.get_width() >= 1200:
