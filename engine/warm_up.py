@@ -161,6 +161,8 @@ def _hold_serial(process: subprocess.Popen) -> None:
 
 def _tell(process: subprocess.Popen) -> None:
     """Tell the child that the game runs twins now (it may have ended: then nothing)."""
+    if process.stdin is None:
+        return
     try:
         process.stdin.write(b"\n")
         process.stdin.flush()
@@ -173,7 +175,7 @@ def cache_is_cold() -> bool:
     run, when a warm-up pays. Read from numba's cache index file, a detail of numba's; where
     that cannot be read, True."""
     try:
-        index = build_neighbour_lists.parallel._cache._cache_file._index_path  # type: ignore[attr-defined]
+        index = build_neighbour_lists.parallel._cache._cache_file._index_path
         return not os.path.exists(index)
     except AttributeError:
         return True
@@ -190,8 +192,12 @@ def run(scene: str, encoded: str, mode: str, *also: str) -> None:
     # stop() terminates the child: exit through the finally blocks, which drop its claims
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(1))
     waits = threading.Event()
-    threading.Thread(target=lambda: sys.stdin.buffer.read(1) and waits.set(),
-                     daemon=True).start()
+
+    def listen():
+        if sys.stdin.buffer.read(1):
+            waits.set()
+
+    threading.Thread(target=listen, daemon=True).start()
     if not waits.wait(GAME_STARTS_S):
         steps = _compile(scene, encoded, also)
         for _ in steps:
