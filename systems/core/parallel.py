@@ -31,6 +31,7 @@ it waits for a claimed twin to reach the cache instead of compiling it too.
 """
 import functools
 import os
+import threading
 import time
 import types
 import weakref
@@ -38,6 +39,7 @@ import weakref
 import numba
 
 _kernels: "weakref.WeakSet[ParallelKernel]" = weakref.WeakSet()   # factories make kernels too
+_kernels_lock = threading.Lock()   # the warm-up's watcher thread switches while a scene may build
 _serial = False
 _keep_cached = True
 _on_twin: list = []             # called once each, when a kernel first runs its twin
@@ -54,8 +56,9 @@ class ParallelKernel:
         self.parallel = numba.njit(parallel=True, cache=True, **options)(func)
         self._func, self._options, self._twin = func, options, None
         functools.update_wrapper(self, func)
-        self.run = self._choose if _serial else self.parallel
-        _kernels.add(self)
+        with _kernels_lock:
+            self.run = self._choose if _serial else self.parallel
+            _kernels.add(self)
 
     def _choose(self, *args):
         """A first call while serial: the parallel self where it is compiled or cached, the
@@ -165,14 +168,15 @@ def use_serial(on: bool, *, keep_cached: bool = True, on_twin=None, claim: bool 
     the first kernel runs its twin. ``claim`` and ``wait_for`` (a process id and a function
     saying whether that process is alive) are the module docstring's."""
     global _serial, _keep_cached, _claim, _wait_for
-    _serial, _keep_cached = bool(on), bool(keep_cached)
-    _claim, _wait_for = (bool(claim), wait_for) if _serial else (False, None)
-    if not _serial:
-        _on_twin.clear()
-    elif on_twin is not None:
-        _on_twin.append(on_twin)
-    for kernel in list(_kernels):
-        kernel.run = kernel._choose if _serial else kernel.parallel
+    with _kernels_lock:
+        _serial, _keep_cached = bool(on), bool(keep_cached)
+        _claim, _wait_for = (bool(claim), wait_for) if _serial else (False, None)
+        if not _serial:
+            _on_twin.clear()
+        elif on_twin is not None:
+            _on_twin.append(on_twin)
+        for kernel in list(_kernels):
+            kernel.run = kernel._choose if _serial else kernel.parallel
 
 
 def serial_in_use() -> bool:
@@ -182,4 +186,5 @@ def serial_in_use() -> bool:
 
 def kernels() -> list:
     """Every ParallelKernel made so far and still alive."""
-    return list(_kernels)
+    with _kernels_lock:
+        return list(_kernels)
