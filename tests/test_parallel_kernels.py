@@ -4,8 +4,6 @@ import json
 import os
 import subprocess
 import sys
-import threading
-import time
 
 import numba
 import numpy as np
@@ -113,17 +111,26 @@ def test_a_claimed_twin_is_waited_for_not_compiled_twice(tmp_path):
     # the other process: it waits while the claimer lives and the index is missing
     with open(claim, "w") as f:
         f.write("12345")
-    threading.Timer(0.2, lambda: open(index, "w").close()).start()
-    t0 = time.perf_counter()
-    parallel._wait_for_claim(index, 12345, lambda: True)
-    assert os.path.exists(index) and time.perf_counter() - t0 >= 0.15
+    turns = []
+
+    def alive():                       # counts the waiting loop's turns
+        turns.append(1)
+        if len(turns) == 5:            # the claimer writes the index at the fifth turn
+            open(index, "w").close()
+        return True
+
+    parallel._wait_for_claim(index, 12345, alive)
+    assert os.path.exists(index) and len(turns) == 5     # waited until the index came
     os.remove(index)
-    t0 = time.perf_counter()
-    parallel._wait_for_claim(index, 999, lambda: True)        # someone else's (stale) claim
-    parallel._wait_for_claim(index, 12345, lambda: False)     # the claimer has ended
+    for pid, alive_now in ((999, True),                # someone else's (stale) claim
+                           (12345, False)):            # the claimer has ended
+        turns.clear()
+        parallel._wait_for_claim(index, pid, lambda live=alive_now: turns.append(1) or live)
+        assert len(turns) == 1, pid                    # returned at the first turn
     os.remove(claim)
-    parallel._wait_for_claim(index, 12345, lambda: True)      # no claim at all
-    assert time.perf_counter() - t0 < 0.1 and not os.path.exists(index)
+    turns.clear()
+    parallel._wait_for_claim(index, 12345, lambda: turns.append(1) or True)     # no claim
+    assert len(turns) == 1 and not os.path.exists(index)
 
 
 @parallel_kernel()
