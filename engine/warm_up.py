@@ -172,13 +172,9 @@ def _tell(process: subprocess.Popen) -> None:
 
 def cache_is_cold() -> bool:
     """Whether numba's cache holds no neighbour-list kernel yet (every scene runs one): a first
-    run, when a warm-up pays. Read from numba's cache index file, a detail of numba's; where
-    that cannot be read, True."""
-    try:
-        index = build_neighbour_lists.parallel._cache._cache_file._index_path
-        return not os.path.exists(index)
-    except AttributeError:
-        return True
+    run, when a warm-up pays. Read from numba's cache index file (``parallel_is_cached``, a
+    detail of numba's); where that cannot be read, True."""
+    return not build_neighbour_lists.parallel_is_cached()
 
 
 def run(scene: str, encoded: str, mode: str, *also: str) -> None:
