@@ -9,6 +9,15 @@ so the result is the same to the bit; stored in float32 they are rounded once.
 
 The one- and several-material kernels share their loops' pieces (inline, so each compiles to
 the operations written out, in the same order).
+
+The one-material λ pass is written for vector lanes: LLVM computes several pairs' roots and
+kernels side by side and still adds them in list order (the option set in
+systems/core/kernels.py), so the bits stay the scalar loop's. Three things stop it, found in
+numba's parfor output (``NUMBA_DEBUG_ARRAY_OPT=1``): an inlined helper that returns a tuple, a
+bool joined across branches or a ``.reshape`` in the kernel each make numba drop its no-alias
+promise for the whole loop, and a 2-D store with a runtime row stride defeats LLVM's bounds.
+So its loops are written out with selects, store into flat views, and a row with a coincident
+pair (whose direction hash has no vector form) is redone by the scalar ``lambda_row``.
 """
 import math
 from typing import NamedTuple
@@ -16,8 +25,8 @@ from typing import NamedTuple
 import numba
 
 from systems.core.grid import neighbour
-from systems.core.kernels import (FASTMATH, add_weighted, as_type_of, density_w_and_gradient,
-                                  spiky_gradient_in, squared_norm)
+from systems.core.kernels import (COINCIDENT, FASTMATH, add_weighted, as_type_of,
+                                  density_w_and_gradient, spiky_gradient_in, squared_norm)
 from systems.core.pairs import keep, kept_as_stored
 from systems.core.parallel import parallel_kernel
 
@@ -102,6 +111,21 @@ def move(x, i, ax, ay, az, limit2, lo, hi, out, omega, dim):
         out[i, d] = min(max(t, lo[d]), hi[d])
 
 
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def lane_w(r, r2, code, h, h2):
+    """``density_w`` of a pair at distance r (r² = r2), zero beyond h, without a branch."""
+    t = h - r if code == 0 else h2 - r2
+    return as_type_of(0.0, h) if r2 >= h2 else t * t * t    # a NaN r2 gives NaN, as there
+
+
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def lane_factor(r, h, c_grad):
+    """``spiky_grad_factor`` without a branch (a select: both sides are computed)."""
+    t = h - r
+    s = -c_grad * t * t / r
+    return as_type_of(0.0, r) if r >= h else s
+
+
 class PairPasses(NamedTuple):
     """PBF's pair passes compiled for one dimension, with or without pair data."""
     lambdas: object
@@ -116,40 +140,135 @@ def _pair_passes(DIM, STORED):
     z term and no 3D branch, and a body compiles only the passes of its own ``pair_data``
     setting. With the dimension read from the arrays' shape, the λ pass read 91 ns a
     particle, with it constant 82 (stirred 20k pool, float32, same bits)."""
-    @parallel_kernel(fastmath=FASTMATH)
-    def constraint_lambdas(x, mass, n, index, count, walls, h, code, c_density, c_grad, rest_density,
-                           w_dq, tensile_k, pairs, b_pairs, eps, lam, lam_sum, rho_star, first):
+    @numba.njit(fastmath=FASTMATH, cache=True)
+    def lambda_row(x, mass, i, index, count, walls, h, h2, code, c_grad, inv_rho0, w_dq, tensile_k,
+                   pairs, b_pairs):
+        """Row i's sums of the λ pass, the scalar way (the helpers' branches, coincident pairs
+        included): what ``constraint_lambdas`` does for a row with a coincident pair, a rare
+        case whose direction hash has no vector form."""
+        dim = DIM
+        stored = STORED
+        rho = as_type_of(0.0, h)
+        gx = as_type_of(0.0, h)
+        gy = as_type_of(0.0, h)
+        gz = as_type_of(0.0, h)
+        squares = as_type_of(0.0, h)
+        base = pairs[0][i] if stored else 0
+        for k in range(count[i]):
+            j = neighbour(index, i, k)
+            w_ij, ux, uy, uz = pair_terms(x, i, j, base + k, code, h, h2, c_grad, w_dq, tensile_k,
+                                          stored, pairs, dim)
+            rho += mass[j] * w_ij
+            w = mass[j] * inv_rho0
+            gx += w * ux
+            gy += w * uy
+            gz += w * uz
+            squares += w * w * (ux * ux + uy * uy + uz * uz)
+        wall, gx, gy, gz = add_wall_terms(x, i, walls, h, h2, code, c_grad, gx, gy, gz, stored,
+                                          b_pairs, dim)
+        return rho, gx, gy, gz, squares, wall
+
+    # numpy's error model: a select computes both sides, and the self pair's 1/r (r = 0) is an
+    # inf the select drops; Python's would raise in the serial twin (prange bodies use numpy's)
+    @parallel_kernel(fastmath=FASTMATH, error_model="numpy")
+    def constraint_lambdas(x, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, code,
+                           c_density, c_grad, rest_density, w_dq, tensile_k, start, values, flat,
+                           b_start, b_values, b_flat, eps, lam, lam_sum, rho_star, first):
+        """The λ pass (``lambdas`` below) over flat arrays, its pair loops free of branches and
+        of tuple-returning helpers, so that they vectorise (module docstring)."""
         h2 = h * h
         dim = DIM
         stored = STORED
         one = as_type_of(1.0, h)   # in the type the scalars come in (the body's)
+        zero = as_type_of(0.0, h)
         inv_rho0 = one / rest_density
+        coincident2 = (COINCIDENT * h) ** 2
         for i in numba.prange(n):
             # density and constraint gradients in one pass over the lists: using the Density
             # system's summation as a separate pass was measured 10–15 % slower per substep
-            rho = as_type_of(0.0, h)
-            gx = as_type_of(0.0, h)
-            gy = as_type_of(0.0, h)
-            gz = as_type_of(0.0, h)
-            squares = as_type_of(0.0, h)
-            base = pairs[0][i] if stored else 0
+            rho = zero
+            gx = zero
+            gy = zero
+            gz = zero
+            squares = zero
+            odd = 0                # coincident pairs: the row is redone the scalar way
+            base = start[i] if stored else 0
             for k in range(count[i]):
                 j = neighbour(index, i, k)
-                w_ij, ux, uy, uz = pair_terms(x, i, j, base + k, code, h, h2, c_grad,
-                                              w_dq, tensile_k, stored, pairs, dim)
+                # written out: an inlined helper that returns a tuple makes numba drop its
+                # no-alias promise for the whole kernel, and LLVM then vectorises nothing
+                dx = x[i, 0] - x[j, 0]
+                dy = x[i, 1] - x[j, 1]
+                dz = float(x[i, 2] - x[j, 2]) if dim == 3 else 0.0
+                r2 = as_type_of(dx * dx + dy * dy + dz * dz, h)
+                r = math.sqrt(r2)
+                w_ij = lane_w(r, r2, code, h, h2)
+                s = lane_factor(r, h, c_grad)
+                coincident = r2 < coincident2
+                odd += coincident & (j != numba.uint32(i))
+                # (a NaN r2 gives NaN, as in the helpers)
+                ux = zero if (r2 >= h2 or coincident) else s * as_type_of(dx, h)
+                uy = zero if (r2 >= h2 or coincident) else s * as_type_of(dy, h)
+                uz = zero if (r2 >= h2 or coincident or dim == 2) else s * as_type_of(dz, h)
+                if stored:
+                    slot = numba.uint64(base + k) * numba.uint64(dim + 1)
+                    flat[slot] = ux
+                    flat[slot + numba.uint64(1)] = uy
+                    if dim == 3:
+                        flat[slot + numba.uint64(2)] = uz
+                    flat[slot + numba.uint64(dim)] = tensile_of(w_ij, w_dq, tensile_k)
                 rho += mass[j] * w_ij
                 w = mass[j] * inv_rho0
                 gx += w * ux
                 gy += w * uy
                 gz += w * uz
                 squares += w * w * (ux * ux + uy * uy + uz * uz)
-            wall, gx, gy, gz = add_wall_terms(x, i, walls, h, h2, code, c_grad, gx, gy, gz, stored,
-                                              b_pairs, dim)
+            wall = zero
+            b_base = b_start[i] if stored else 0
+            for k in range(b_count[i]):
+                b = neighbour(b_index, i, k)
+                dx = x[i, 0] - b_pos[b, 0]
+                dy = x[i, 1] - b_pos[b, 1]
+                dz = float(x[i, 2] - b_pos[b, 2]) if dim == 3 else 0.0
+                r2 = as_type_of(dx * dx + dy * dy + dz * dz, h)
+                r = math.sqrt(r2)
+                w_ib = lane_w(r, r2, code, h, h2)
+                s = lane_factor(r, h, c_grad)
+                coincident = r2 < coincident2
+                odd += coincident
+                # (a NaN r2 gives NaN, as in the helpers)
+                ux = zero if (r2 >= h2 or coincident) else s * as_type_of(dx, h)
+                uy = zero if (r2 >= h2 or coincident) else s * as_type_of(dy, h)
+                uz = zero if (r2 >= h2 or coincident or dim == 2) else s * as_type_of(dz, h)
+                if stored:
+                    slot = numba.uint64(b_base + k) * numba.uint64(dim)
+                    b_flat[slot] = ux
+                    b_flat[slot + numba.uint64(1)] = uy
+                    if dim == 3:
+                        b_flat[slot + numba.uint64(2)] = uz
+                wall += b_volume[b] * w_ib
+                gx = gx + b_volume[b] * ux
+                gy = gy + b_volume[b] * uy
+                gz = gz + b_volume[b] * uz
+            if odd > 0:
+                rho, gx, gy, gz, squares, wall = lambda_row(
+                    x, mass, i, index, count, (b_pos, b_volume, b_index, b_count), h, h2, code,
+                    c_grad, inv_rho0, w_dq, tensile_k, (start, values), (b_start, b_values))
             rho = c_density * (rho + rest_density * wall)
             rho_star[i] = rho
-            c = max(rho * inv_rho0 - one, as_type_of(0.0, h))
+            c = max(rho * inv_rho0 - one, zero)
             store_lambda(i, c, squared_norm(gx, gy, gz, dim) + squares, eps, lam, lam_sum, first)
 
+    def lambdas(x, mass, n, index, count, walls, h, code, c_density, c_grad, rest_density, w_dq,
+                tensile_k, pairs, b_pairs, eps, lam, lam_sum, rho_star, first):
+        """λᵢ = −Cᵢ / (Σ|∇C|² + ε) of every row, with ρ*ᵢ and the running sum of λ."""
+        constraint_lambdas(x, mass, n, index, count, *walls, h, code, c_density, c_grad,
+                           rest_density, w_dq, tensile_k, pairs[0], pairs[1], pairs[1].reshape(-1),
+                           b_pairs[0], b_pairs[1], b_pairs[1].reshape(-1), eps, lam, lam_sum,
+                           rho_star, first)
+
+    lambdas.kernel = constraint_lambdas
+    lambdas.row = lambda_row
 
     @parallel_kernel(fastmath=FASTMATH)
     def apply_corrections(x, mass, n, index, count, walls, h, code, c_density, c_grad, rest_density,
@@ -248,7 +367,7 @@ def _pair_passes(DIM, STORED):
             weight = rest_body / r0
             move(x, i, weight * ax, weight * ay, weight * az, limit2, lo, hi, out, omega, dim)
 
-    return PairPasses(constraint_lambdas, apply_corrections, constraint_lambdas_phases,
+    return PairPasses(lambdas, apply_corrections, constraint_lambdas_phases,
                       apply_corrections_phases)
 
 

@@ -42,6 +42,7 @@ against 32 ms): numba calls them, LLVM does not inline them into the parallel lo
 import math
 from typing import NamedTuple
 
+import llvmlite.binding
 import numba
 import numba.extending
 
@@ -55,6 +56,14 @@ import numba.extending
 # a loop invariant, which arcp lets LLVM turn into a product with its reciprocal, or not)
 # gave a state 1 ulp apart on a cold and a warm cache.
 FASTMATH = {"nsz", "afn"}
+
+# Let LLVM's loop vectoriser vectorise in-order floating-point sums: lanes compute the terms
+# (distances, roots, kernels) side by side and the sum still adds them one by one in list
+# order, so the bits are those of the scalar loop (x86's cost model turns this off by
+# default; reassociated sums would break determinism). A process-wide LLVM option that
+# changes no result, set before any kernel compiles. PBF's λ pass, stirred 20k pool, float32:
+# 0.72× the time, the same bits (systems/pbf_kernels.py).
+llvmlite.binding.set_option("flot", "-force-ordered-reductions")
 
 
 DENSITY_KERNELS = {"spiky": 0, "poly6": 1}   # name -> code passed to the density kernel
