@@ -1,0 +1,118 @@
+"""PBF's λ pass written for vector lanes (systems/pbf_kernels.py ``constraint_lambdas``) gives the
+bits of the scalar helpers, row by row, in 2D and 3D, with and without pair data, float32 and
+float64, coincident pairs and walls included; and it does vectorise (float32)."""
+import re
+
+import numba
+import numpy as np
+import pytest
+
+import systems.pbf
+from engine import Simulation
+from systems.core.kernels import FASTMATH, as_type_of, squared_norm
+from systems.pbf_kernels import PAIR_PASSES, store_lambda
+
+PASSES = dict(PAIR_PASSES)      # the real ones: the tests spy on PAIR_PASSES
+
+
+def copied(a):
+    if isinstance(a, tuple):
+        return tuple(copied(b) for b in a)
+    return a.copy() if isinstance(a, np.ndarray) else a
+
+
+def captured_lambda_call(monkeypatch, dim, stored, dtype, frames=1):
+    """The arguments of the λ pass's first call in a small PBF dam break, with two particles put
+    at one point (a coincident pair: its rows take the scalar fallback)."""
+    calls = []
+    for key, passes in list(PAIR_PASSES.items()):
+        def spy(*args, _real=passes.lambdas):
+            calls.append(tuple(copied(a) for a in args))     # the buffers are reused
+            return _real(*args)
+        monkeypatch.setitem(systems.pbf.PAIR_PASSES, key, passes._replace(lambdas=spy))
+    spacing = 0.05 if dim == 2 else 0.1
+    size = (1.0, 1.0) if dim == 2 else (1.0, 1.0, 0.6)
+    sim = Simulation(dim=dim, spacing=spacing, solver="pbf", dtype=dtype,
+                     solver_options=dict(pair_data=stored), domain=size)
+    sim.add_block(lo=(0.0,) * dim, hi=(0.4,) + (0.5,) * (dim - 1))
+    twin = sim.positions[5] + np.float64(0.3 * spacing)
+    sim.add_particles([twin, twin])                       # a coincident pair
+    for _ in range(frames):
+        sim.step(1 / 60)
+    return calls[0]
+
+
+@numba.njit(fastmath=FASTMATH)
+def reference_rows(lambda_row, x, mass, n, index, count, walls, h, code, c_density, c_grad,
+                   rest_density, w_dq, tensile_k, pairs, b_pairs, eps, lam, lam_sum, rho_star):
+    """The λ pass's rows, one after the other, through its ``lambda_row``."""
+    dim = x.shape[1]
+    one = as_type_of(1.0, h)
+    inv_rho0 = one / rest_density
+    for i in range(n):
+        rho, gx, gy, gz, squares, wall = lambda_row(x, mass, i, index, count, walls, h, h * h,
+                                                    code, c_grad, inv_rho0, w_dq, tensile_k,
+                                                    pairs, b_pairs)
+        rho = c_density * (rho + rest_density * wall)
+        rho_star[i] = rho
+        c = max(rho * inv_rho0 - one, as_type_of(0.0, h))
+        store_lambda(i, c, squared_norm(gx, gy, gz, dim) + squares, eps, lam, lam_sum, True)
+
+
+def scalar_reference(args):
+    """λ, ρ* and the pair data from the helpers' scalar path (copies: ``args`` is untouched)."""
+    args = copied(tuple(args))
+    dim, stored = args[0].shape[1], args[13][1].size > 0
+    reference_rows(PASSES[dim, stored].lambdas.row, *args[:19])
+    return args[16], args[18], args[13][1], args[14][1]
+
+
+@pytest.mark.parametrize("dim,stored,dtype", [(2, True, "float32"), (2, False, "float64"),
+                                              (3, True, "float32"), (3, True, "float64")])
+def test_the_lanes_give_the_scalar_bits(monkeypatch, dim, stored, dtype):
+    args = list(captured_lambda_call(monkeypatch, dim, stored, dtype))
+    x, n, index, count = args[0], args[2], args[3], args[4]
+    # the coincident pair is in the lists, so some row took the scalar fallback
+    rows = np.repeat(np.arange(n), count[:n])
+    cols = np.concatenate([np.arange(c) for c in count[:n]])
+    j = index[rows, cols]
+    assert np.any((rows != j) & np.all(x[rows] == x[j], axis=1))
+    ref_lam, ref_rho, ref_pairs, ref_walls = scalar_reference(args)
+    lam, rho_star = np.zeros_like(args[16]), np.zeros_like(args[18])
+    args[16], args[18] = lam, rho_star
+    PASSES[dim, stored].lambdas(*args)
+    assert np.array_equal(lam.view(np.uint8), ref_lam.view(np.uint8))
+    assert np.array_equal(rho_star.view(np.uint8), ref_rho.view(np.uint8))
+    if stored:
+        assert np.array_equal(args[13][1].view(np.uint8), ref_pairs.view(np.uint8))
+        assert np.array_equal(args[14][1].view(np.uint8), ref_walls.view(np.uint8))
+
+
+def test_a_nan_position_gives_nan_not_zero(monkeypatch):
+    args = list(captured_lambda_call(monkeypatch, 2, True, "float32"))
+    x = args[0].copy()
+    x[7] = np.nan
+    args[0] = x
+    lam = np.zeros_like(args[16])
+    args[16] = lam
+    PASSES[2, True].lambdas(*args)
+    assert np.isnan(lam[7])
+
+
+def test_the_pair_loops_vectorise(monkeypatch):
+    """The λ pass compiled afresh (no cache: numba cannot show cached code) holds vector
+    operations on the body's float type. They vanish when numba drops its no-alias promise
+    (an inlined helper returning a tuple does that) or the option of systems/core/kernels.py
+    is not set."""
+    args = captured_lambda_call(monkeypatch, 2, True, "float32")
+    kernel = PASSES[2, True].lambdas.kernel.parallel
+    fresh = numba.njit(parallel=True, fastmath=FASTMATH, error_model="numpy")(
+        kernel.py_func)
+    flat = list(args)
+    (x, mass, n, index, count, walls, h, code, c_density, c_grad, rest_density, w_dq, tensile_k,
+     pairs, b_pairs, eps, lam, lam_sum, rho_star, first) = flat
+    fresh(x, mass, n, index, count, *walls, h, code, c_density, c_grad, rest_density, w_dq,
+          tensile_k, pairs[0], pairs[1], pairs[1].reshape(-1), b_pairs[0], b_pairs[1],
+          b_pairs[1].reshape(-1), eps, lam, lam_sum, rho_star, first)
+    ir = "\n".join(fresh.inspect_llvm().values())
+    assert re.search(r"<\d+ x float>", ir) and "llvm.sqrt.v" in ir
