@@ -14,7 +14,7 @@ import numba
 from systems.core.components import (Acceleration, Density, Fluid, FluidNeighbours, Kernel, Mass,
                                Position, Velocity)
 from systems.core.grid import neighbour
-from systems.core.kernels import FASTMATH, density_w, separation
+from systems.core.kernels import FASTMATH, density_w_between
 from systems.core.parallel import parallel_kernel
 
 
@@ -42,23 +42,23 @@ class XSPHSmoothing(esper.Processor):
 @parallel_kernel(fastmath=FASTMATH)
 def xsph_smoothing(pos, vel, mass, rho, n, index, count, h, code, c_density, rate, acc):
     h2 = h * h
-    dim = pos.shape[1]
+    last = pos.shape[1] - 1
     for i in numba.prange(n):
         sx = 0.0
         sy = 0.0
         sz = 0.0
+        # no branch in the loop, so that it vectorises (``density_w_between``): the self pair
+        # adds w = 0 (its vⱼ − vᵢ is 0 too; the sums are never −0, so the bits hold), and in 2D
+        # sz sums y again and is dropped
         for k in range(count[i]):
             j = neighbour(index, i, k)
-            if j == i:
-                continue
-            _, _, _, r2 = separation(pos, i, pos, j)
-            w = mass[j] / rho[j] * density_w(code, r2, h, h2)
+            w_ij = mass[j] / rho[j] * density_w_between(pos, i, pos, j, code, h, h2)
+            w = 0.0 if j == i else w_ij
             sx += w * (vel[j, 0] - vel[i, 0])
             sy += w * (vel[j, 1] - vel[i, 1])
-            if dim == 3:
-                sz += w * (vel[j, 2] - vel[i, 2])
+            sz += w * (vel[j, last] - vel[i, last])
         s = rate * c_density
         acc[i, 0] += s * sx
         acc[i, 1] += s * sy
-        if dim == 3:
+        if last == 2:
             acc[i, 2] += s * sz

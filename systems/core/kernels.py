@@ -61,8 +61,8 @@ FASTMATH = {"nsz", "afn"}
 # (distances, roots, kernels) side by side and the sum still adds them one by one in list
 # order, so the bits are those of the scalar loop (x86's cost model turns this off by
 # default; reassociated sums would break determinism). A process-wide LLVM option that
-# changes no result, set before any kernel compiles. PBF's λ pass, stirred 20k pool, float32:
-# 0.72× the time, the same bits (systems/pbf_kernels.py).
+# changes no result, set before any kernel compiles. The loops must also be free of branches
+# and keep numba's no-alias promise: docs/performance.md, "Vector lanes".
 llvmlite.binding.set_option("flot", "-force-ordered-reductions")
 
 
@@ -237,9 +237,19 @@ def spiky_gradient_in(pos, i, other, j, h, c_grad, dim):
 # instead of after it was measured to change PBF's result in the last bit).
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
 def density_w_between(pos, i, other, j, code, h, h2):
-    """``density_w`` of the separation xᵢ − xⱼ (un-normalised; h2 = h²)."""
-    _, _, _, r2 = separation(pos, i, other, j)
-    return density_w(code, r2, h, h2)
+    """``density_w`` of the separation xᵢ − xⱼ (un-normalised; h2 = h²), the bits of
+    ``density_w`` of ``separation`` but written without a branch, so that a neighbour loop of
+    it vectorises (the option above): both kernels' sides are computed and selected, and the
+    z term reads z in 3D and y again in 2D, times 0 (a NaN stays NaN). The density pass of the
+    stirred pool, float32: 30.3–31.1 → 23.7–24.1 ns a particle in 2D (20k), 56.7–58.6 →
+    47.4–51.2 in 3D (8k), the same bits (docs/performance.md, "Vector lanes")."""
+    last = pos.shape[1] - 1
+    dx = pos[i, 0] - other[j, 0]
+    dy = pos[i, 1] - other[j, 1]
+    dz = float(pos[i, last] - other[j, last]) * (1.0 if last == 2 else 0.0)
+    r2 = dx * dx + dy * dy + dz * dz
+    t = h - math.sqrt(r2) if code == 0 else h2 - r2
+    return 0.0 if r2 >= h2 else t * t * t
 
 
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
