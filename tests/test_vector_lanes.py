@@ -1,13 +1,19 @@
-"""PBF's λ pass written for vector lanes (systems/pbf_kernels.py ``constraint_lambdas``) gives the
-bits of the scalar helpers, row by row, in 2D and 3D, with and without pair data, float32 and
-float64, coincident pairs and walls included; and it does vectorise (float32)."""
+"""Pair loops written for vector lanes (docs/performance.md, "Vector lanes"). PBF's λ pass
+(systems/pbf_kernels.py ``constraint_lambdas``) gives the bits of the scalar helpers, row by
+row, in 2D and 3D, with and without pair data, float32 and float64, coincident pairs and walls
+included; it, the density pass and XSPH compile to vector code (float32).
+
+Their states keeping their bits is tests/state_digests.py's part, and the serial twins'
+tests/test_parallel_kernels.py's."""
 import re
 
 import numba
 import numpy as np
 import pytest
 
+import systems.density
 import systems.pbf
+import systems.xsph
 from engine import Simulation
 from systems.core.kernels import FASTMATH, as_type_of, squared_norm
 from systems.pbf_kernels import PAIR_PASSES, store_lambda
@@ -106,13 +112,39 @@ def test_the_pair_loops_vectorise(monkeypatch):
     is not set."""
     args = captured_lambda_call(monkeypatch, 2, True, "float32")
     kernel = PASSES[2, True].lambdas.kernel.parallel
-    fresh = numba.njit(parallel=True, fastmath=FASTMATH, error_model="numpy")(
-        kernel.py_func)
+    fresh = fresh_compile(kernel)
     flat = list(args)
     (x, mass, n, index, count, walls, h, code, c_density, c_grad, rest_density, w_dq, tensile_k,
      pairs, b_pairs, eps, lam, lam_sum, rho_star, first) = flat
     fresh(x, mass, n, index, count, *walls, h, code, c_density, c_grad, rest_density, w_dq,
           tensile_k, pairs[0], pairs[1], pairs[1].reshape(-1), b_pairs[0], b_pairs[1],
           b_pairs[1].reshape(-1), eps, lam, lam_sum, rho_star, first)
-    ir = "\n".join(fresh.inspect_llvm().values())
-    assert re.search(r"<\d+ x float>", ir) and "llvm.sqrt.v" in ir
+    assert vectorised(fresh)
+
+
+def vectorised(dispatcher):
+    """Whether the compiled code holds float32 vector operations and a vector square root."""
+    ir = "\n".join(dispatcher.inspect_llvm().values())
+    return bool(re.search(r"<\d+ x float>", ir)) and "llvm.sqrt.v" in ir
+
+
+def fresh_compile(kernel):
+    return numba.njit(parallel=True, fastmath=FASTMATH, error_model="numpy")(kernel.py_func)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_the_density_and_xsph_loops_vectorise(dim):
+    rng = np.random.default_rng(1)
+    n, f32 = 64, np.float32
+    pos = rng.random((n, dim)).astype(f32)
+    index = rng.integers(0, n, (n, 16)).astype(np.int32)
+    count = np.full(n, 12, np.int32)
+    b_pos, b_volume = rng.random((8, dim)).astype(f32), np.ones(8, f32)
+    b_index, b_count = np.zeros((n, 4), np.int32), np.full(n, 2, np.int32)
+    density = fresh_compile(systems.density.compute_density)
+    density(pos, np.ones(n, f32), n, index, count, b_pos, b_volume, b_index, b_count, 0, 0.3, 1.0,
+            1000.0, np.zeros(n, f32))
+    xsph = fresh_compile(systems.xsph.xsph_smoothing)
+    xsph(pos, rng.random((n, dim)).astype(f32), np.ones(n, f32), np.ones(n, f32), n, index, count,
+         0.3, 0, 1.0, 1.0, np.zeros((n, dim), f32))
+    assert vectorised(density) and vectorised(xsph)
