@@ -11,14 +11,19 @@ body's float type (every scalar the solve hands them is of that type, and its li
 ``as_type_of`` it), so a float32 body's pair data holds what its passes compute.
 
 The one- and several-material kernels share their loops' pieces (inline, so each compiles to
-the operations written out, in the same order).
+the operations written out, in the same order). The one-material factor pass is written for
+vector lanes as PBF's λ pass is (systems/pbf_kernels.py's docstring): loops written out with
+selects, flat stores, a row with a coincident pair redone by the scalar ``factor_row``. The
+iteration passes only gather and sum, and vectorise as they are.
 """
+import math
 from typing import NamedTuple
 
 import numba
 
 from systems.core.grid import neighbour
-from systems.core.kernels import FASTMATH, add_weighted, as_type_of, squared_norm
+from systems.core.kernels import (COINCIDENT, FASTMATH, add_weighted, as_type_of, lane_factor,
+                                  squared_norm)
 from systems.core.pairs import gradient_again, gradient_kept
 from systems.core.parallel import parallel_kernel
 
@@ -116,31 +121,117 @@ def _pair_passes(DIM, STORED):
     (systems/pbf_kernels.py): 2D compiles no z term and no 3D branch, and a solve compiles
     only the passes of the pair data it has. The kernels keep their ``stored`` argument (the
     solve's signature), which must be the ``STORED`` their set was picked by."""
-    @parallel_kernel(fastmath=FASTMATH)
-    def compute_factors(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad,
-                        stored, pairs, b_pairs, rest_density, rho, factor):
+    @numba.njit(fastmath=FASTMATH, cache=True)
+    def factor_row(pos, mass, i, index, count, b_pos, b_volume, b_index, b_count, h, c_grad,
+                   pairs, b_pairs, rest_density):
+        """Row i's sums of the factor pass, (Σ mⱼ∇Wᵢⱼ + Σ ρ0 V_b ∇Wᵢ_b, Σ mⱼ²|∇Wᵢⱼ|²), the scalar
+        way (the helpers' branches, coincident pairs included): what ``factor_lanes`` does for
+        a row with a coincident pair, whose direction hash has no vector form."""
         dim = DIM
-        stored = STORED      # the caller's flag, which picked this kernel set
+        stored = STORED
         zero = as_type_of(0.0, h)      # in the body's float type (a literal is float64)
+        sx = zero
+        sy = zero
+        sz = zero
+        squares = zero
+        base = pairs[0][i] if stored else 0
+        for k in range(count[i]):
+            j = neighbour(index, i, k)
+            gx, gy, gz = gradient_kept(pos, i, pos, j, h, c_grad, stored, pairs[1], base + k, dim)
+            sx += mass[j] * gx
+            sy += mass[j] * gy
+            sz += mass[j] * gz
+            squares += mass[j] * mass[j] * (gx * gx + gy * gy + gz * gz)
+        sx, sy, sz = add_wall_gradients(pos, i, b_pos, b_volume, b_index, b_count, h, c_grad,
+                                        rest_density, as_type_of(1.0, h), sx, sy, sz, stored,
+                                        b_pairs, True, dim)
+        return sx, sy, sz, squares
+
+    # numpy's error model: a select computes both sides, and the self pair's 1/r (r = 0) is an
+    # inf the select drops; Python's would raise in the serial twin (as PBF's λ pass)
+    @parallel_kernel(fastmath=FASTMATH, error_model="numpy")
+    def factor_lanes(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad,
+                     start, values, flat, b_start, b_values, b_flat, rest_density, rho, factor):
+        """The factor pass (``compute_factors`` below) over flat arrays, its pair loops written
+        out with selects, free of branches and of tuple-returning helpers, so that they
+        vectorise (PBF's λ pass does the same: systems/pbf_kernels.py's docstring)."""
+        h2 = h * h
+        dim = DIM
+        stored = STORED
+        zero = as_type_of(0.0, h)
+        coincident2 = (COINCIDENT * h) ** 2
         for i in numba.prange(n):
             sx = zero
             sy = zero
             sz = zero
             squares = zero
-            base = pairs[0][i] if stored else 0
+            odd = 0                # coincident pairs: the row is redone the scalar way
+            base = start[i] if stored else 0
             for k in range(count[i]):
                 j = neighbour(index, i, k)
-                gx, gy, gz = gradient_kept(pos, i, pos, j, h, c_grad, stored, pairs[1], base + k,
-                                           dim)
-                sx += mass[j] * gx
-                sy += mass[j] * gy
-                sz += mass[j] * gz
-                squares += mass[j] * mass[j] * (gx * gx + gy * gy + gz * gz)
-            sx, sy, sz = add_wall_gradients(pos, i, b_pos, b_volume, b_index, b_count, h, c_grad,
-                                            rest_density, as_type_of(1.0, h), sx, sy, sz, stored,
-                                            b_pairs, True, dim)
+                # spiky_gradient_in's operations, written out (its tuple would make numba drop
+                # its no-alias promise, and LLVM vectorise nothing)
+                dx = pos[i, 0] - pos[j, 0]
+                dy = pos[i, 1] - pos[j, 1]
+                dz = float(pos[i, 2] - pos[j, 2]) if dim == 3 else 0.0
+                r2 = as_type_of(dx * dx + dy * dy + dz * dz, h)
+                s = lane_factor(math.sqrt(r2), h, c_grad)
+                coincident = r2 < coincident2
+                odd += coincident & (j != numba.uint32(i))
+                # (a NaN r2 gives NaN, as in the helpers)
+                ux = zero if (r2 >= h2 or coincident) else s * as_type_of(dx, h)
+                uy = zero if (r2 >= h2 or coincident) else s * as_type_of(dy, h)
+                uz = zero if (r2 >= h2 or coincident or dim == 2) else s * as_type_of(dz, h)
+                if stored:
+                    slot = numba.uint64(base + k) * numba.uint64(dim)
+                    flat[slot] = ux
+                    flat[slot + numba.uint64(1)] = uy
+                    if dim == 3:
+                        flat[slot + numba.uint64(2)] = uz
+                sx += mass[j] * ux
+                sy += mass[j] * uy
+                sz += mass[j] * uz
+                squares += mass[j] * mass[j] * (ux * ux + uy * uy + uz * uz)
+            b_base = b_start[i] if stored else 0
+            for k in range(b_count[i]):
+                b = neighbour(b_index, i, k)
+                dx = pos[i, 0] - b_pos[b, 0]
+                dy = pos[i, 1] - b_pos[b, 1]
+                dz = float(pos[i, 2] - b_pos[b, 2]) if dim == 3 else 0.0
+                r2 = as_type_of(dx * dx + dy * dy + dz * dz, h)
+                s = lane_factor(math.sqrt(r2), h, c_grad)
+                coincident = r2 < coincident2
+                odd += coincident
+                ux = zero if (r2 >= h2 or coincident) else s * as_type_of(dx, h)
+                uy = zero if (r2 >= h2 or coincident) else s * as_type_of(dy, h)
+                uz = zero if (r2 >= h2 or coincident or dim == 2) else s * as_type_of(dz, h)
+                if stored:
+                    slot = numba.uint64(b_base + k) * numba.uint64(dim)
+                    b_flat[slot] = ux
+                    b_flat[slot + numba.uint64(1)] = uy
+                    if dim == 3:
+                        b_flat[slot + numba.uint64(2)] = uz
+                w = rest_density * b_volume[b] * as_type_of(1.0, h)
+                sx = sx + w * ux
+                sy = sy + w * uy
+                sz = sz + w * uz
+            if odd > 0:
+                sx, sy, sz, squares = factor_row(pos, mass, i, index, count, b_pos, b_volume,
+                                                 b_index, b_count, h, c_grad, (start, values),
+                                                 (b_start, b_values), rest_density)
             denominator = squared_norm(sx, sy, sz, dim) + squares
             factor[i] = rho[i] / denominator if denominator > as_type_of(1e-9, h) else zero
+
+    def compute_factors(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad,
+                        stored, pairs, b_pairs, rest_density, rho, factor):
+        """αᵢ = ρᵢ / (|Σⱼ mⱼ∇Wᵢⱼ + Σ_b ρ0 V_b ∇Wᵢ_b|² + Σⱼ mⱼ²|∇Wᵢⱼ|²) of every row (0 where that
+        vanishes), keeping the gradients in the pair data when ``stored``."""
+        factor_lanes(pos, mass, n, index, count, b_pos, b_volume, b_index, b_count, h, c_grad,
+                     pairs[0], pairs[1], pairs[1].reshape(-1), b_pairs[0], b_pairs[1],
+                     b_pairs[1].reshape(-1), rest_density, rho, factor)
+
+    compute_factors.kernel = factor_lanes
+    compute_factors.row = factor_row
 
 
     @parallel_kernel(fastmath=FASTMATH)

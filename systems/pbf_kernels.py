@@ -26,7 +26,8 @@ import numba
 
 from systems.core.grid import neighbour
 from systems.core.kernels import (COINCIDENT, FASTMATH, add_weighted, as_type_of,
-                                  density_w_and_gradient, spiky_gradient_in, squared_norm)
+                                  density_w_and_gradient, lane_factor, spiky_gradient_in,
+                                  squared_norm)
 from systems.core.pairs import keep, kept_as_stored
 from systems.core.parallel import parallel_kernel
 
@@ -116,14 +117,6 @@ def lane_w(r, r2, code, h, h2):
     """``density_w`` of a pair at distance r (r² = r2), zero beyond h, without a branch."""
     t = h - r if code == 0 else h2 - r2
     return as_type_of(0.0, h) if r2 >= h2 else t * t * t    # a NaN r2 gives NaN, as there
-
-
-@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
-def lane_factor(r, h, c_grad):
-    """``spiky_grad_factor`` without a branch (a select: both sides are computed)."""
-    t = h - r
-    s = -c_grad * t * t / r
-    return as_type_of(0.0, r) if r >= h else s
 
 
 class PairPasses(NamedTuple):

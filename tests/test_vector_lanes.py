@@ -1,7 +1,9 @@
 """Pair loops written for vector lanes (docs/performance.md, "Vector lanes"). PBF's λ pass
-(systems/pbf_kernels.py ``constraint_lambdas``) gives the bits of the scalar helpers, row by
-row, in 2D and 3D, with and without pair data, float32 and float64, coincident pairs and walls
-included; it, the density pass and XSPH compile to vector code (float32).
+(systems/pbf_kernels.py ``constraint_lambdas``) and DFSPH's factor pass
+(systems/dfsph_kernels.py ``factor_lanes``) give the bits of the scalar helpers, row by row, in
+2D and 3D, with and without pair data, float32 and float64, coincident pairs and walls
+included; they, DFSPH's iteration passes, the density pass and XSPH compile to vector code
+(float32).
 
 Their states keeping their bits is tests/state_digests.py's part, and the serial twins'
 tests/test_parallel_kernels.py's."""
@@ -12,13 +14,16 @@ import numpy as np
 import pytest
 
 import systems.density
+import systems.dfsph
 import systems.pbf
 import systems.xsph
 from engine import Simulation
 from systems.core.kernels import FASTMATH, as_type_of, squared_norm
+from systems.dfsph_kernels import PAIR_PASSES as DFSPH_PAIR_PASSES
 from systems.pbf_kernels import PAIR_PASSES, store_lambda
 
 PASSES = dict(PAIR_PASSES)      # the real ones: the tests spy on PAIR_PASSES
+DFSPH_PASSES = dict(DFSPH_PAIR_PASSES)
 
 
 def copied(a):
@@ -30,15 +35,23 @@ def copied(a):
 def captured_lambda_call(monkeypatch, dim, stored, dtype, frames=1):
     """The arguments of the λ pass's first call in a small PBF dam break, with two particles put
     at one point (a coincident pair: its rows take the scalar fallback)."""
+    return captured_call(monkeypatch, systems.pbf, "lambdas", dim, stored, dtype, frames)
+
+
+def captured_call(monkeypatch, solver, name, dim, stored, dtype, frames=1):
+    """The arguments of the first call of pass ``name`` of ``solver`` (its module) in a small
+    dam break with a coincident pair."""
     calls = []
-    for key, passes in list(PAIR_PASSES.items()):
-        def spy(*args, _real=passes.lambdas):
+    for key, passes in list(solver.PAIR_PASSES.items()):
+        real = getattr(passes, name)
+
+        def spy(*args, _real=real):
             calls.append(tuple(copied(a) for a in args))     # the buffers are reused
             return _real(*args)
-        monkeypatch.setitem(systems.pbf.PAIR_PASSES, key, passes._replace(lambdas=spy))
+        monkeypatch.setitem(solver.PAIR_PASSES, key, passes._replace(**{name: spy}))
     spacing = 0.05 if dim == 2 else 0.1
     size = (1.0, 1.0) if dim == 2 else (1.0, 1.0, 0.6)
-    sim = Simulation(dim=dim, spacing=spacing, solver="pbf", dtype=dtype,
+    sim = Simulation(dim=dim, spacing=spacing, solver=solver.__name__.split(".")[-1], dtype=dtype,
                      solver_options=dict(pair_data=stored), domain=size)
     sim.add_block(lo=(0.0,) * dim, hi=(0.4,) + (0.5,) * (dim - 1))
     twin = sim.positions[5] + np.float64(0.3 * spacing)
@@ -148,3 +161,67 @@ def test_the_density_and_xsph_loops_vectorise(dim):
     xsph(pos, rng.random((n, dim)).astype(f32), np.ones(n, f32), np.ones(n, f32), n, index, count,
          0.3, 0, 1.0, 1.0, np.zeros((n, dim), f32))
     assert vectorised(density) and vectorised(xsph)
+
+
+@numba.njit(fastmath=FASTMATH)
+def reference_factors(factor_row, pos, mass, n, index, count, b_pos, b_volume, b_index, b_count,
+                      h, c_grad, stored, pairs, b_pairs, rest_density, rho, factor):
+    """DFSPH's factors row after row through its ``factor_row``."""
+    for i in range(n):
+        sx, sy, sz, squares = factor_row(pos, mass, i, index, count, b_pos, b_volume, b_index,
+                                         b_count, h, c_grad, pairs, b_pairs, rest_density)
+        denominator = squared_norm(sx, sy, sz, pos.shape[1]) + squares
+        factor[i] = (rho[i] / denominator if denominator > as_type_of(1e-9, h)
+                     else as_type_of(0.0, h))
+
+
+@pytest.mark.parametrize("dim,stored,dtype", [(2, True, "float32"), (2, False, "float64"),
+                                              (3, True, "float32"), (3, True, "float64")])
+def test_the_factor_lanes_give_the_scalar_bits(monkeypatch, dim, stored, dtype):
+    args = list(captured_call(monkeypatch, systems.dfsph, "factors", dim, stored, dtype))
+    pos, n, index, count = args[0], args[2], args[3], args[4]
+    rows = np.repeat(np.arange(n), count[:n])
+    cols = np.concatenate([np.arange(c) for c in count[:n]])
+    j = index[rows, cols]
+    assert np.any((rows != j) & np.all(pos[rows] == pos[j], axis=1))   # a coincident pair
+    passes = DFSPH_PASSES[dim, stored]
+    ref = copied(tuple(args))
+    reference_factors(passes.factors.row, *ref)
+    passes.factors(*args)
+    assert np.array_equal(args[-1].view(np.uint8), ref[-1].view(np.uint8))
+    assert np.count_nonzero(args[-1][:n]) > n // 2
+    if stored:
+        assert np.array_equal(args[12][1].view(np.uint8), ref[12][1].view(np.uint8))
+        assert np.array_equal(args[13][1].view(np.uint8), ref[13][1].view(np.uint8))
+
+
+def test_the_factor_lanes_keep_a_nan(monkeypatch):
+    args = list(captured_call(monkeypatch, systems.dfsph, "factors", 2, True, "float32"))
+    args[0] = args[0].copy()
+    args[0][7] = np.nan
+    DFSPH_PASSES[2, True].factors(*args)
+    start, values = args[12]
+    assert np.all(np.isnan(values[start[7]:start[8]]))
+
+
+def test_the_dfsph_passes_vectorise(monkeypatch):
+    """DFSPH's factor pass, and the error and correction passes its two solves iterate, compiled
+    afresh hold float32 vector operations (the factor pass a vector square root too)."""
+    args = captured_call(monkeypatch, systems.dfsph, "factors", 2, True, "float32")
+    passes = DFSPH_PASSES[2, True]
+    fresh = fresh_compile(passes.factors.kernel)
+    pairs, b_pairs = args[12], args[13]
+    fresh(*args[:11], pairs[0], pairs[1], pairs[1].reshape(-1), b_pairs[0], b_pairs[1],
+          b_pairs[1].reshape(-1), *args[14:])
+    assert vectorised(fresh)
+    n, f32 = args[2], np.float32
+    scratch = [np.zeros(n, f32) for _ in range(4)]
+    vel = np.zeros((n, 2), f32)
+    source = fresh_compile(passes.source)
+    source(*args[:16], scratch[0], vel, f32(1e-3), 1, f32(1.0), *scratch[1:], args[5][:0], False)
+    correct = fresh_compile(passes.correct)
+    correct(*args[:16], scratch[1], scratch[2], vel, f32(1e-3))
+    for kernel in (source, correct):
+        ir = "\n".join(kernel.inspect_llvm().values())
+        assert len(re.findall(r"\nvector\.body\d*:", ir)) >= 2   # the fluid and the wall loop
+        assert re.search(r"<\d+ x float>", ir)

@@ -135,6 +135,14 @@ def spiky_grad_factor(r, h, c_grad):
 
 
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def lane_factor(r, h, c_grad):
+    """``spiky_grad_factor`` without a branch (a select: both sides are computed)."""
+    t = h - r
+    s = -c_grad * t * t / r
+    return as_type_of(0.0, r) if r >= h else s
+
+
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
 def viscosity_laplacian(r, h, c_lap):
     if r >= h:
         return 0.0
