@@ -14,8 +14,8 @@ import numpy as np
 
 from systems.core.components import (BoundaryNeighbours, BoundaryParticles, CellGrid, Fluid,
                                FluidNeighbours, Kernel, ListSkin, ParticleArray, Position)
-from systems.core.grid import build_neighbour_lists, gather_rows, neighbour, sort_by_cell
-from systems.core.kernels import separation
+from systems.core.grid import (build_neighbour_lists, gather_rows, neighbour, sort_by_cell,
+                               squared_distance)
 from systems.core.parallel import parallel_kernel
 
 
@@ -110,16 +110,22 @@ def largest_move2(pos, ref, n):
 @parallel_kernel()
 def filter_within(pos, n, other, h2, s_index, s_count, index, count):
     """Row i's entries of the lists (s_index, s_count) that lie within h now, in their order;
-    returns the longest (as build_neighbour_lists)."""
+    returns the longest (written as build_neighbour_lists)."""
     stride = index.shape[1]
+    flat = index.reshape(-1)
+    three_d = pos.shape[1] == 3
     most = 0
     for i in numba.prange(n):
+        px = pos[i, 0]
+        py = pos[i, 1]
+        pz = pos[i, pos.shape[1] - 1]
+        first = numba.uint64(i) * numba.uint64(stride)
         k = 0
         for m in range(s_count[i]):
             j = neighbour(s_index, i, m)
-            _, _, _, r2 = separation(pos, i, other, j)
+            r2 = squared_distance(px, py, pz, other, j, three_d)
             if k < stride:
-                index[i, k] = j
+                flat[first + numba.uint64(k)] = j
             k += r2 < h2
         count[i] = min(k, stride)
         most = max(most, k)

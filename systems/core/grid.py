@@ -13,7 +13,6 @@ import math
 import numba
 import numpy as np
 
-from .kernels import separation
 from .parallel import parallel_kernel
 
 # dtype of cell starts, sort scratch and sorted order: int32 halves 20 bytes a particle of
@@ -116,6 +115,19 @@ def _scatter_words(a, order, n, b):
             b[i, d] = a[k, d]
 
 
+@numba.njit(inline="always", cache=True)
+def squared_distance(px, py, pz, other, j, three_d):
+    """|(px, py, pz) − otherⱼ|², ``separation``'s r² to the bit (plain IEEE, z in float64), as a
+    scalar: a helper returning a tuple makes numba drop its no-alias promise for the whole
+    loop (docs/performance.md, "Vector lanes")."""
+    dx = px - other[j, 0]
+    dy = py - other[j, 1]
+    dz = 0.0
+    if three_d:
+        dz = float(pz - other[j, 2])
+    return dx * dx + dy * dy + dz * dz
+
+
 @parallel_kernel()
 def build_neighbour_lists(pos, n, other, other_start, origin, inv_cell, dims, h2, index, count,
                           drift=0.0):
@@ -126,6 +138,7 @@ def build_neighbour_lists(pos, n, other, other_start, origin, inv_cell, dims, h2
     when it exceeds the stride of ``index`` the lists are truncated and the caller must grow
     and rerun."""
     stride = index.shape[1]
+    flat = index.reshape(-1)      # row i is flat[i·stride:]: a flat store, LLVM's bounds known
     nx = dims[0]
     ny = dims[1]
     three_d = pos.shape[1] == 3
@@ -139,20 +152,24 @@ def build_neighbour_lists(pos, n, other, other_start, origin, inv_cell, dims, h2
         x_hi = min(ix + reach, nx - 1)
         z_lo = max(iz - reach, 0) if three_d else 0
         z_hi = min(iz + reach, dims[2] - 1) if three_d else 0
+        px = pos[i, 0]            # read once: the stores into the lists cannot change them
+        py = pos[i, 1]
+        pz = pos[i, pos.shape[1] - 1]      # (y again in 2D, unused there)
+        first = numba.uint64(i) * numba.uint64(stride)
         k = 0
         for zz in range(z_lo, z_hi + 1):
             for yy in range(max(iy - reach, 0), min(iy + reach, ny - 1) + 1):
                 row = (zz * ny + yy) * nx
                 for candidate in range(other_start[row + x_lo], other_start[row + x_hi + 1]):
                     j = numba.uint32(candidate)     # unsigned: no wraparound (``neighbour``)
-                    _, _, _, r2 = separation(pos, i, other, j)
+                    r2 = squared_distance(px, py, pz, other, j, three_d)
                     # no branch on the distance: every candidate is written to the next free
                     # slot and kept only if within h. Where the water is stirred that test's
                     # outcome is random and a branch on it mispredicts: measured on the pool
                     # of 10,000 after 1 s of stirring, 129 → 70 ns a particle (1 thread); on
                     # still water, where the branch is predictable, 50 → 70
                     if k < stride:          # predictable: false only in an overflowing list
-                        index[i, k] = j
+                        flat[first + numba.uint64(k)] = j
                     k += r2 < h2
         count[i] = min(k, stride)
         most = max(most, k)
