@@ -23,7 +23,7 @@ import numba
 
 from systems.core.grid import neighbour
 from systems.core.kernels import (COINCIDENT, FASTMATH, add_weighted, as_type_of, lane_factor,
-                                  squared_norm)
+                                  lane_gradient, lane_r2, squared_norm)
 from systems.core.pairs import gradient_again, gradient_kept
 from systems.core.parallel import parallel_kernel
 
@@ -169,19 +169,17 @@ def _pair_passes(DIM, STORED):
             base = start[i] if stored else 0
             for k in range(count[i]):
                 j = neighbour(index, i, k)
-                # spiky_gradient_in's operations, written out (its tuple would make numba drop
-                # its no-alias promise, and LLVM vectorise nothing)
-                dx = pos[i, 0] - pos[j, 0]
-                dy = pos[i, 1] - pos[j, 1]
-                dz = float(pos[i, 2] - pos[j, 2]) if dim == 3 else 0.0
-                r2 = as_type_of(dx * dx + dy * dy + dz * dz, h)
+                # spiky_gradient_in's operations through scalar helpers (its tuple would make
+                # numba drop its no-alias promise, and LLVM vectorise nothing)
+                r2 = lane_r2(pos, i, pos, j, dim, h)
                 s = lane_factor(math.sqrt(r2), h, c_grad)
                 coincident = r2 < coincident2
                 odd += coincident & (j != numba.uint32(i))
                 # (a NaN r2 gives NaN, as in the helpers)
-                ux = zero if (r2 >= h2 or coincident) else s * as_type_of(dx, h)
-                uy = zero if (r2 >= h2 or coincident) else s * as_type_of(dy, h)
-                uz = zero if (r2 >= h2 or coincident or dim == 2) else s * as_type_of(dz, h)
+                ux = lane_gradient(pos, i, pos, j, 0, s, r2, h2, coincident)
+                uy = lane_gradient(pos, i, pos, j, 1, s, r2, h2, coincident)
+                uz = (lane_gradient(pos, i, pos, j, 2, s, r2, h2, coincident)
+                      if dim == 3 else zero)
                 if stored:
                     slot = numba.uint64(base + k) * numba.uint64(dim)
                     flat[slot] = ux
@@ -195,16 +193,14 @@ def _pair_passes(DIM, STORED):
             b_base = b_start[i] if stored else 0
             for k in range(b_count[i]):
                 b = neighbour(b_index, i, k)
-                dx = pos[i, 0] - b_pos[b, 0]
-                dy = pos[i, 1] - b_pos[b, 1]
-                dz = float(pos[i, 2] - b_pos[b, 2]) if dim == 3 else 0.0
-                r2 = as_type_of(dx * dx + dy * dy + dz * dz, h)
+                r2 = lane_r2(pos, i, b_pos, b, dim, h)
                 s = lane_factor(math.sqrt(r2), h, c_grad)
                 coincident = r2 < coincident2
                 odd += coincident
-                ux = zero if (r2 >= h2 or coincident) else s * as_type_of(dx, h)
-                uy = zero if (r2 >= h2 or coincident) else s * as_type_of(dy, h)
-                uz = zero if (r2 >= h2 or coincident or dim == 2) else s * as_type_of(dz, h)
+                ux = lane_gradient(pos, i, b_pos, b, 0, s, r2, h2, coincident)
+                uy = lane_gradient(pos, i, b_pos, b, 1, s, r2, h2, coincident)
+                uz = (lane_gradient(pos, i, b_pos, b, 2, s, r2, h2, coincident)
+                      if dim == 3 else zero)
                 if stored:
                     slot = numba.uint64(b_base + k) * numba.uint64(dim)
                     b_flat[slot] = ux

@@ -26,8 +26,8 @@ import numba
 
 from systems.core.grid import neighbour
 from systems.core.kernels import (COINCIDENT, FASTMATH, add_weighted, as_type_of,
-                                  density_w_and_gradient, lane_factor, spiky_gradient_in,
-                                  squared_norm)
+                                  density_w_and_gradient, lane_factor, lane_gradient, lane_r2,
+                                  spiky_gradient_in, squared_norm)
 from systems.core.pairs import keep, kept_as_stored
 from systems.core.parallel import parallel_kernel
 
@@ -188,21 +188,19 @@ def _pair_passes(DIM, STORED):
             base = start[i] if stored else 0
             for k in range(count[i]):
                 j = neighbour(index, i, k)
-                # written out: an inlined helper that returns a tuple makes numba drop its
-                # no-alias promise for the whole kernel, and LLVM then vectorises nothing
-                dx = x[i, 0] - x[j, 0]
-                dy = x[i, 1] - x[j, 1]
-                dz = float(x[i, 2] - x[j, 2]) if dim == 3 else 0.0
-                r2 = as_type_of(dx * dx + dy * dy + dz * dz, h)
+                # scalar helpers only: an inlined helper that returns a tuple makes numba drop
+                # its no-alias promise for the whole kernel, and LLVM then vectorises nothing
+                r2 = lane_r2(x, i, x, j, dim, h)
                 r = math.sqrt(r2)
                 w_ij = lane_w(r, r2, code, h, h2)
                 s = lane_factor(r, h, c_grad)
                 coincident = r2 < coincident2
                 odd += coincident & (j != numba.uint32(i))
                 # (a NaN r2 gives NaN, as in the helpers)
-                ux = zero if (r2 >= h2 or coincident) else s * as_type_of(dx, h)
-                uy = zero if (r2 >= h2 or coincident) else s * as_type_of(dy, h)
-                uz = zero if (r2 >= h2 or coincident or dim == 2) else s * as_type_of(dz, h)
+                ux = lane_gradient(x, i, x, j, 0, s, r2, h2, coincident)
+                uy = lane_gradient(x, i, x, j, 1, s, r2, h2, coincident)
+                uz = (lane_gradient(x, i, x, j, 2, s, r2, h2, coincident)
+                      if dim == 3 else zero)
                 if stored:
                     slot = numba.uint64(base + k) * numba.uint64(dim + 1)
                     flat[slot] = ux
@@ -220,19 +218,17 @@ def _pair_passes(DIM, STORED):
             b_base = b_start[i] if stored else 0
             for k in range(b_count[i]):
                 b = neighbour(b_index, i, k)
-                dx = x[i, 0] - b_pos[b, 0]
-                dy = x[i, 1] - b_pos[b, 1]
-                dz = float(x[i, 2] - b_pos[b, 2]) if dim == 3 else 0.0
-                r2 = as_type_of(dx * dx + dy * dy + dz * dz, h)
+                r2 = lane_r2(x, i, b_pos, b, dim, h)
                 r = math.sqrt(r2)
                 w_ib = lane_w(r, r2, code, h, h2)
                 s = lane_factor(r, h, c_grad)
                 coincident = r2 < coincident2
                 odd += coincident
                 # (a NaN r2 gives NaN, as in the helpers)
-                ux = zero if (r2 >= h2 or coincident) else s * as_type_of(dx, h)
-                uy = zero if (r2 >= h2 or coincident) else s * as_type_of(dy, h)
-                uz = zero if (r2 >= h2 or coincident or dim == 2) else s * as_type_of(dz, h)
+                ux = lane_gradient(x, i, b_pos, b, 0, s, r2, h2, coincident)
+                uy = lane_gradient(x, i, b_pos, b, 1, s, r2, h2, coincident)
+                uz = (lane_gradient(x, i, b_pos, b, 2, s, r2, h2, coincident)
+                      if dim == 3 else zero)
                 if stored:
                     slot = numba.uint64(b_base + k) * numba.uint64(dim)
                     b_flat[slot] = ux

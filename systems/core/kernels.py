@@ -143,6 +143,24 @@ def lane_factor(r, h, c_grad):
 
 
 @numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def lane_r2(pos, i, other, j, dim, like):
+    """|xᵢ − otherⱼ|² as ``separation_in`` computes it (z in float64), in the type of ``like``:
+    a scalar, so a loop of it keeps numba's no-alias promise (a tuple would drop it)."""
+    dx = pos[i, 0] - other[j, 0]
+    dy = pos[i, 1] - other[j, 1]
+    dz = float(pos[i, 2] - other[j, 2]) if dim == 3 else 0.0
+    return as_type_of(dx * dx + dy * dy + dz * dz, like)
+
+
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
+def lane_gradient(pos, i, other, j, axis, s, r2, h2, coincident):
+    """Component ``axis`` of the spiky gradient s (xᵢ − otherⱼ), zero beyond h and for a
+    coincident pair, as a select (a NaN r2 gives NaN, as in ``density_w_and_gradient``)."""
+    zero = as_type_of(0.0, s)
+    return zero if (r2 >= h2 or coincident) else s * as_type_of(pos[i, axis] - other[j, axis], s)
+
+
+@numba.njit(inline="always", fastmath=FASTMATH, cache=True)
 def viscosity_laplacian(r, h, c_lap):
     if r >= h:
         return 0.0
