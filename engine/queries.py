@@ -184,7 +184,8 @@ def _grid(sim) -> tuple:
     fluid = sim.component(Fluid)
     n = fluid.count
     common = (grid.origin, float(grid.inv_cell), grid.dims)
-    if 0 <= grid.sorted_rows <= n and grid.start[-1] == grid.sorted_rows:
+    # (per-particle sleep's two layers of cells are not what the kernels scan: a private sort)
+    if grid.layers == 1 and 0 <= grid.sorted_rows <= n and grid.start[-1] == grid.sorted_rows:
         _PRIVATE.pop(grid, None)
         pbf = sim.components_of(PBF)
         if pbf is not None and (grid.indirect or grid.solver_sorted):

@@ -197,6 +197,9 @@ class FluidProcessor(esper.Processor):
             self.last_step = StepInfo(float(frame_dt), simulated, 0, False, 0, float(error),
                                       asleep=True)
             return self.last_step
+        # which particles sleep this frame (per-particle sleep), seen by every system that runs
+        sleep.before_frame(active + [s for s in self.frame_systems
+                                     if esper.get_components(*s.requires)])
         bodies = esper.get_components(Fluid, Kernel, StepControl, Velocity)
         for _, (fluid, _, control, vel) in bodies:
             control.max_speed = self.max_speed(vel.data, fluid.count)

@@ -17,8 +17,9 @@ import numpy as np
 from systems.core.components import (WCSPH, BoundaryNeighbours, BoundaryParticles, CellGrid,
                                      Density, Domain, Fluid, Gravity, Kernel, Mass,
                                      NeighbourList, ParticleArray, ParticleId, Phase, Position,
-                                     StepControl, Stirrer)
+                                     SleepRows, StepControl, Stirrer)
 from systems.core.grid import grid_shape
+from systems.core.sleeping import COLUMNS
 from systems.core.kernels import DENSITY_KERNELS
 from systems.core.regions import Ball, Box
 from systems.dfsph import DFSPH
@@ -123,6 +124,8 @@ class _Check:
         self.capacity = self.int(f, "capacity", "Fluid", 0, MAX_ROWS)
         self.count = self.int(f, "count", "Fluid", 0, self.capacity)
         self.next_id = self.int(f, "next_id", "Fluid", 0)
+        if "asleep" in f.get("f", {}):         # a field added since version 1's first files
+            self.int(f, "asleep", "Fluid", 0, self.count)
         if self.int(f, "dim", "Fluid") != self.dim:
             raise SnapshotError(f"Fluid.dim: {f['f']['dim']}, settings.dim is {self.dim}")
         self.origin, self.dims = grid_shape(self.lo, self.hi, s["h"])
@@ -209,6 +212,8 @@ def _particles(c, cls, node, path):
         return
     if cls.__module__ == "systems.core.components":
         shape = (c.capacity, c.dim) if a.ndim == 2 else (c.capacity,)
+        if issubclass(cls, SleepRows):
+            shape = (c.capacity, COLUMNS)
         c.array(node, "data", path, (c.dtype,), shape)
     live = c.finite(a, name, c.count)
     if issubclass(cls, Position):
@@ -261,11 +266,13 @@ def _grid(c, cls, node, path):
     if not (np.array_equal(origin, c.origin) and np.array_equal(dims, c.dims)
             and c.number(node, "inv_cell", path) == 1.0 / c.settings["h"]):
         raise SnapshotError(f"{path}: origin, dims or inv_cell are not the domain's grid")
-    start = c.array(node, "start", path, ("int32",), (c.cells + 1,))
+    # 2: per-particle sleep's (a field added since version 1's first files: 1 without it)
+    layers = c.int(node, "layers", path, 1, 2) if "layers" in node.get("f", {}) else 1
+    start = c.array(node, "start", path, ("int32",), (layers * c.cells + 1,))
     c.within(start, f"{path}.start", 0, c.capacity)
     if np.any(np.diff(start) < 0):
         raise SnapshotError(f"{path}.start: decreases")
-    c.array(node, "fill", path, ("int32",), (c.cells,))
+    c.array(node, "fill", path, ("int32",), (layers * c.cells,))
     c.array(node, "scratch_cell", path, ("int32",), (c.capacity,))
     c.within(c.array(node, "order", path, ("int32",), (c.capacity,)), f"{path}.order", 0, c.capacity - 1)
     c.int(node, "sorted_rows", path, -1, c.count)

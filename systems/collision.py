@@ -18,12 +18,13 @@ from systems.core.parallel import parallel_kernel
 
 class Collision(esper.Processor):
     name = "collision"
+    sleeping_rows = True     # computes the awake rows only (systems/sleep.py)
     requires = (Fluid, Position, Velocity, Domain, Walls)
 
     def process(self, dt):
         for _, (fluid, pos, vel, domain, walls) in esper.get_components(*self.requires):
             lo, hi = domain.inner(pos.data.dtype)
-            collide_with_box(pos.data, vel.data, fluid.count, lo, hi, walls.restitution,
+            collide_with_box(pos.data, vel.data, fluid.awake, lo, hi, walls.restitution,
                              walls.friction)
 
 

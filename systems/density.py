@@ -28,6 +28,7 @@ from systems.core.parallel import parallel_kernel
 class Density(esper.Processor):
     """Summation density of every fluid particle (the component it fills is ``c.Density``)."""
     name = "density"
+    sleeping_rows = True     # computes the awake rows only (systems/sleep.py)
     requires = (c.Fluid, c.Position, c.Mass, c.Density, c.Kernel, c.Material, c.FluidNeighbours,
                 c.BoundaryParticles, c.BoundaryNeighbours)
 
@@ -39,12 +40,12 @@ class Density(esper.Processor):
                 continue              # PBF's one_search left its last iteration's densities
             phase = esper.try_component(ent, c.Phase)
             if phase is None:
-                compute_density(pos.data, mass.data, fluid.count, nbrs.index, nbrs.count,
+                compute_density(pos.data, mass.data, fluid.awake, nbrs.index, nbrs.count,
                                 boundary.position, boundary.volume, bnbrs.index, bnbrs.count,
                                 kernel.density_code, kernel.h, kernel.density_constant,
                                 material.rest_density, rho.data)
             else:
-                compute_density_phases(pos.data, mass.data, fluid.count, nbrs.index, nbrs.count,
+                compute_density_phases(pos.data, mass.data, fluid.awake, nbrs.index, nbrs.count,
                                        boundary.position, boundary.volume, bnbrs.index,
                                        bnbrs.count, kernel.density_code, kernel.h,
                                        kernel.density_constant, phase.data, phase.rest_density,

@@ -18,12 +18,13 @@ from systems.core.parallel import parallel_kernel
 
 class Integrate(esper.Processor):
     name = "integrate"
+    sleeping_rows = True     # computes the awake rows only (systems/sleep.py)
     requires = (Fluid, Position, Velocity, Acceleration, Gravity, StepControl)
 
     def process(self, dt):
         for _, (fluid, pos, vel, acc, gravity, control) in esper.get_components(*self.requires):
             control.max_speed, control.max_acceleration = symplectic_euler(
-                pos.data, vel.data, acc.data, fluid.count, gravity.vector, dt)
+                pos.data, vel.data, acc.data, fluid.awake, gravity.vector, dt)
 
 
 @parallel_kernel(fastmath=FASTMATH)

@@ -12,16 +12,18 @@ import esper
 import numba
 import numpy as np
 
-from systems.core.components import (BoundaryNeighbours, BoundaryParticles, CellGrid, Fluid,
-                               FluidNeighbours, Kernel, ListSkin, ParticleArray, Position)
-from systems.core.grid import (build_neighbour_lists, gather_rows, neighbour, sort_by_cell,
-                               squared_distance)
+from systems.core.components import (BoundaryNeighbours, BoundaryParticles, CellGrid, Density,
+                                     Fluid, FluidNeighbours, Kernel, ListSkin, ParticleArray,
+                                     Position, Pressure, SleepRows)
+from systems.core.grid import (build_layered_lists, build_neighbour_lists, gather_rows, neighbour,
+                               sort_awake_by_cell, sort_by_cell, squared_distance)
 from systems.core.parallel import parallel_kernel
 
 
 class NeighbourGrid(esper.Processor):
     """Counting sort by cell (cell size h), reorder, then fluid and boundary neighbour lists."""
     name = "neighbour_grid"
+    sleeping_rows = True     # computes only the awake rows' lists (systems/sleep.py)
     requires = (Fluid, Position, Kernel, CellGrid, FluidNeighbours)
 
     def process(self, dt):
@@ -38,26 +40,40 @@ class NeighbourGrid(esper.Processor):
                     skin.reuses += 1
                 else:                     # reorder swaps each array's data, pos.data too
                     sort_and_reorder(ent, pos, grid, n)
-                    build_superset(skin, pos.data, n, boundary, grid, kernel.h)
-                filter_lists(pos.data, n, pos.data, h2, skin.fluid, fluid_nbrs)
-                filter_lists(pos.data, n, boundary.position, h2, skin.walls, bnd_nbrs)
+                    build_superset(skin, pos.data, n, fluid.awake, boundary, grid, kernel.h)
+                filter_lists(pos.data, fluid.awake, pos.data, h2, skin.fluid, fluid_nbrs)
+                filter_lists(pos.data, fluid.awake, boundary.position, h2, skin.walls, bnd_nbrs)
                 continue
             sort_and_reorder(ent, pos, grid, n)
-            fill_lists(pos.data, n, pos.data, grid.start, grid, h2, fluid_nbrs)
+            awake = fluid.awake               # sleeping rows get no lists: nothing reads them
+            fill_lists(pos.data, awake, pos.data, grid.start, grid, h2, fluid_nbrs)
             if boundary is not None and bnd_nbrs is not None:
-                fill_lists(pos.data, n, boundary.position, boundary.start, grid, h2, bnd_nbrs)
+                fill_lists(pos.data, awake, boundary.position, boundary.start, grid, h2, bnd_nbrs)
 
 
 def sort_and_reorder(ent, pos, grid, n):
-    """Counting sort of the positions by cell, then every per-particle array in that order."""
-    sort_by_cell(pos.data, n, grid.origin, grid.inv_cell, grid.dims, grid.start,
-                 grid.fill, grid.scratch_cell, grid.order)
+    """Counting sort of the positions by cell, then every per-particle array in that order.
+    With per-particle sleep (``grid.layers`` 2) the sleeping rows go last, and the density
+    and pressure move with the rows too: a sleeping row keeps its last ones."""
+    fluid = esper.component_for_entity(ent, Fluid)
+    moving, layered = n, False
+    if fluid.asleep:                  # sleeping rows in place: sort and move the awake ones
+        moving = fluid.awake
+        sort_awake_by_cell(pos.data, moving, n, grid.origin, grid.inv_cell, grid.dims,
+                           grid.start, grid.fill, grid.scratch_cell, grid.order)
+    else:
+        rows = esper.try_component(ent, SleepRows) if grid.layers == 2 else None
+        fluid.asleep = sort_by_cell(pos.data, n, grid.origin, grid.inv_cell, grid.dims,
+                                    grid.start, grid.fill, grid.scratch_cell, grid.order,
+                                    None if rows is None else rows.data)
+        layered = rows is not None    # rows put last take their density and pressure along
     grid.sorted_rows = n
     grid.indirect = False
     grid.solver_sorted = False
     for comp in esper.components_for_entity(ent):
-        if isinstance(comp, ParticleArray) and not comp.recomputed:
-            reorder(comp, grid, n)
+        if isinstance(comp, ParticleArray) and (
+                not comp.recomputed or (layered and isinstance(comp, (Density, Pressure)))):
+            reorder(comp, grid, n, moving)
 
 
 def unsorted_drift(skin, n, grid):
@@ -81,11 +97,12 @@ def lists_last(skin, pos, n, wall_pos):
             and largest_move2(wall_pos, skin.wall_reference, len(wall_pos)) <= limit)
 
 
-def build_superset(skin, pos, n, boundary, grid, h):
-    """Lists within h + skin at the current positions (sorted by cell), kept as the reference."""
+def build_superset(skin, pos, n, awake, boundary, grid, h):
+    """Lists within h + skin at the current positions (sorted by cell), kept as the reference;
+    the ``awake`` first rows' only (per-particle sleep: the others have none)."""
     reach2 = (h + skin.skin) ** 2
-    fill_lists(pos, n, pos, grid.start, grid, reach2, skin.fluid)
-    fill_lists(pos, n, boundary.position, boundary.start, grid, reach2, skin.walls)
+    fill_lists(pos, awake, pos, grid.start, grid, reach2, skin.fluid)
+    fill_lists(pos, awake, boundary.position, boundary.start, grid, reach2, skin.walls)
     if skin.reference.shape[0] < pos.shape[0] or skin.reference.dtype != pos.dtype:
         skin.reference = np.zeros_like(pos)
     skin.reference[:n] = pos[:n]
@@ -145,13 +162,17 @@ def filter_lists(pos, n, other, h2, superset, nbrs):
         nbrs.index = np.ascontiguousarray(nbrs.index[:, :fit])
 
 
-def reorder(comp, grid, n):
-    """Gather comp.data's rows into a spare array of the same shape, then swap the two."""
+def reorder(comp, grid, n, moving=None):
+    """Gather comp.data's rows into a spare array of the same shape, then swap the two; only
+    the ``moving`` first where the rest keep their places (per-particle sleep: copied)."""
     key = (comp.data.dtype, comp.data.shape)
     spare = grid.spares.get(key)
     if spare is None:
         spare = np.empty_like(comp.data)
-    gather_rows(comp.data, grid.order, n, spare)
+    moving = n if moving is None else moving
+    gather_rows(comp.data, grid.order, moving, spare)
+    if moving < n:
+        spare[moving:n] = comp.data[moving:n]
     grid.spares[key] = comp.data
     comp.data = spare
 
@@ -166,12 +187,15 @@ def fill_lists(pos, n, other, other_start, grid, h2, nbrs, drift=0.0):
         nbrs.count = np.zeros(pos.shape[0], np.int32)
     if nbrs.index.shape[0] < pos.shape[0]:
         nbrs.index = np.zeros((pos.shape[0], nbrs.index.shape[1]), np.int32)
-    most = build_neighbour_lists(pos, n, other, other_start, grid.origin, grid.inv_cell,
-                                 grid.dims, h2, nbrs.index, nbrs.count, drift)
+    # a start in two layers of cells (per-particle sleep's): both scanned
+    layered = other_start.shape[0] > int(grid.dims[0] * grid.dims[1] * grid.dims[2]) + 1
+    build = build_layered_lists if layered else build_neighbour_lists
+    most = build(pos, n, other, other_start, grid.origin, grid.inv_cell, grid.dims, h2,
+                 nbrs.index, nbrs.count, drift)
     fit = int(most + most // 4 + nbrs.headroom)
     if most > nbrs.index.shape[1]:
         nbrs.index = np.zeros((nbrs.index.shape[0], fit), np.int32)
-        build_neighbour_lists(pos, n, other, other_start, grid.origin, grid.inv_cell,
-                              grid.dims, h2, nbrs.index, nbrs.count, drift)
+        build(pos, n, other, other_start, grid.origin, grid.inv_cell, grid.dims, h2,
+              nbrs.index, nbrs.count, drift)
     elif 3 * fit < 2 * nbrs.index.shape[1]:
         nbrs.index = np.ascontiguousarray(nbrs.index[:, :fit])

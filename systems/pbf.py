@@ -62,14 +62,14 @@ from systems.core.components import (Acceleration, BoundaryNeighbours, BoundaryP
                                Density, Domain, Fluid, FluidNeighbours, Gravity, Kernel, ListSkin, Mass,
                                Material, ParticleArray, Phase, Position, Pressure, StepControl,
                                Velocity)
-from systems.core.grid import gather_rows, scatter_rows, sort_by_cell
+from systems.core.grid import gather_rows, scatter_rows, sort_awake_by_cell, sort_by_cell
 from systems.neighbour_grid import fill_lists, filter_lists, largest_move2, reorder
 from systems.core.kernels import FASTMATH, density_w, fixed_order_mean
 from systems.core.lattice import lattice_sites, lattice_kernel_sum
 from systems.core.pairs import PairData
 from systems.core.runtime import record_pass
 from systems.core.parallel import parallel_kernel
-from systems.pbf_kernels import PAIR_PASSES
+from systems.pbf_kernels import PAIR_PASSES, hold_sleeping
 
 
 CORRECTION_CAP = 0.1     # largest Δx per iteration, in kernel radii
@@ -191,6 +191,7 @@ class PBF:
 
 class PBFConstraints(esper.Processor):
     name = "pbf_constraints"
+    sleeping_rows = True     # computes the awake rows only (systems/sleep.py)
     settings = PBF
     requires = (Fluid, PBF, Position, Velocity, Mass, Density, Pressure, Acceleration, Gravity,
                 Kernel, Material, Domain, CellGrid, FluidNeighbours, BoundaryParticles, StepControl)
@@ -205,10 +206,12 @@ class PBFConstraints(esper.Processor):
             phase = esper.try_component(ent, Phase)
             s.fit(fluid.capacity, pos.data.shape[1], pos.data.dtype, phase is not None)
             n = fluid.count
+            awake = fluid.awake                # the rows solved; sleeping ones stand still
             f = pos.data.dtype.type            # scalars in the body's float type
             x_star = s.moved_x                 # x* in particle order, until the sort below
-            predict_positions(pos.data, vel.data, acc.data, gravity.vector, n, f(dt), domain.lo,
-                              domain.hi, x_star)
+            predict_positions(pos.data, vel.data, acc.data, gravity.vector, awake, f(dt),
+                              domain.lo, domain.hi, x_star)
+            x_star[awake:n] = pos.data[awake:n]
             # neighbours of x*, on a copy sorted by cell, into the body's own lists (nothing after
             # this solver reads those; one set of lists: they are most of the memory)
             h2 = kernel.h * kernel.h
@@ -221,8 +224,8 @@ class PBFConstraints(esper.Processor):
                     and largest_move2(x_star, skin.reference, n) <= 0.25 * skin.skin ** 2):
                 # the lasting lists hold every pair of x*: filter them, in particle order
                 order = s.identity
-                filter_lists(x_star, n, x_star, h2, skin.fluid, nbrs)
-                filter_lists(x_star, n, boundary.position, h2, skin.walls, bnbrs)
+                filter_lists(x_star, awake, x_star, h2, skin.fluid, nbrs)
+                filter_lists(x_star, awake, boundary.position, h2, skin.walls, bnbrs)
                 x, moved = s.moved_x, s.sorted_x
                 # the masses in the lists' order, which the body reaction reads after the solve
                 s.sorted_mass[:n] = mass.data[:n]
@@ -233,16 +236,20 @@ class PBFConstraints(esper.Processor):
                 if skin is not None:     # the sort below re-sorts the grid: build anew next
                     skin.built_rows = -1
                 order = grid.order
-                sort_by_cell(x_star, n, grid.origin, grid.inv_cell, grid.dims, grid.start,
-                             grid.fill, grid.scratch_cell, order)
+                if fluid.asleep:        # sleeping rows keep their places: x* is x there
+                    sort_awake_by_cell(x_star, awake, n, grid.origin, grid.inv_cell, grid.dims,
+                                       grid.start, grid.fill, grid.scratch_cell, order)
+                else:
+                    sort_by_cell(x_star, n, grid.origin, grid.inv_cell, grid.dims, grid.start,
+                                 grid.fill, grid.scratch_cell, order)
                 grid.indirect = True
                 grid.solver_sorted = False
                 gather_rows(x_star, order, n, s.sorted_x)
                 gather_rows(mass.data, order, n, s.sorted_mass)
                 if phase is not None:
                     gather_rows(phase.data, order, n, s.sorted_phase)
-                fill_lists(s.sorted_x, n, s.sorted_x, grid.start, grid, h2, nbrs)
-                fill_lists(s.sorted_x, n, boundary.position, boundary.start, grid, h2, bnbrs)
+                fill_lists(s.sorted_x, awake, s.sorted_x, grid.start, grid, h2, nbrs)
+                fill_lists(s.sorted_x, awake, boundary.position, boundary.start, grid, h2, bnbrs)
             h = kernel.h
             if s.stiffness_scale <= 0.0:
                 s.stiffness_scale = rest_constraint_scale(kernel)
@@ -256,12 +263,12 @@ class PBFConstraints(esper.Processor):
             wall_pairs = s.pair_data_scratch.setdefault("walls", PairData())
             if stored:
                 dim = pos.data.shape[1]
-                pairs.fit(nbrs.count, n, dim + 1, pos.data.dtype)
-                wall_pairs.fit(bnbrs.count, n, dim, pos.data.dtype)
+                pairs.fit(nbrs.count, awake, dim + 1, pos.data.dtype)
+                wall_pairs.fit(bnbrs.count, awake, dim, pos.data.dtype)
             walls = (boundary.position, boundary.volume, bnbrs.index, bnbrs.count)
             # every scalar in the body's float type, so that a float32 body's passes compute
             # in float32 (float64's are the values they were)
-            args = (masses, n, nbrs.index, nbrs.count, walls, f(h), kernel.density_code,
+            args = (masses, awake, nbrs.index, nbrs.count, walls, f(h), kernel.density_code,
                     f(kernel.density_constant), f(kernel.spiky_grad), f(material.rest_density))
             tables = None
             passes = PAIR_PASSES[pos.data.shape[1], stored]
@@ -273,7 +280,10 @@ class PBFConstraints(esper.Processor):
             args = args + (f(w_dq), f(s.tensile_k / s.stiffness_scale),
                            (pairs.start, pairs.values), (wall_pairs.start, wall_pairs.values))
             t1 = time.perf_counter()
-            s.record("pbf: predict + grid on x*", "grid", t1 - t0, n)
+            s.record("pbf: predict + grid on x*", "grid", t1 - t0, awake)
+            if awake < n:
+                hold_sleeping(s, x, moved, p.data, rho.data, awake, n,
+                              f(material.rest_density * dt * dt / s.iterations))
             if self.compile_backwards:      # a warm-up, whose state is thrown away
                 corrections(x, *args, s.lam, domain.lo, domain.hi, f(cap), f(1.0), moved)
                 finish(x_star, (pos.data, vel.data, gravity.vector, f(dt), domain.lo, domain.hi),
@@ -288,33 +298,35 @@ class PBFConstraints(esper.Processor):
                 corrections(x, *args, s.lam, domain.lo, domain.hi, f(cap), f(omega), moved)
                 x, moved = moved, x
                 t3 = time.perf_counter()
-                s.record("pbf: density + constraint gradients", "force", t2 - t1, n)
+                s.record("pbf: density + constraint gradients", "force", t2 - t1, awake)
                 # a pass over pair data: its ceiling is the cached-pass probe's
-                s.record("pbf: position corrections", "cached" if stored else "force", t3 - t2, n)
+                s.record("pbf: position corrections", "cached" if stored else "force", t3 - t2,
+                         awake)
             # not with lasting lists: their filter path keeps the rows' order (ListSkin)
             hand_over = s.one_search and skin is None and order is grid.order
             if hand_over:                      # the rows take x*'s order: x is theirs now
-                take_sorted_order(ent, grid, n)
+                take_sorted_order(ent, grid, n, awake)
                 order, x_star = s.identity, x
             else:
                 x_star = moved                 # the free buffer: corrected x* in particle order
                 scatter_rows(x, order, n, x_star)
             prediction = (pos.data, vel.data, gravity.vector, f(dt), domain.lo, domain.hi)
             s.density_error_pct = finish(x_star, prediction, s.lam_sum, s.rho_star, order,
-                                         acc.data, material.rest_density, n, dt, p.data, s.error,
-                                         tables)
+                                         acc.data, material.rest_density, awake, dt, p.data,
+                                         s.error, tables)
             if hand_over:
-                rho.data[:n] = s.rho_star[:n]
+                rho.data[:awake] = s.rho_star[:awake]
                 grid.sorted_rows, grid.indirect, grid.solver_sorted = n, False, True
                 grid.solver_drift = s.iterations * CORRECTION_CAP * h
 
 
-def take_sorted_order(ent, grid, n):
+def take_sorted_order(ent, grid, n, awake):
     """Reorder every per-particle array of the body by the sort on x* (``grid.order``), as the
-    grid does by its own sort, but for the density and the pressure, which the solve writes."""
+    grid does by its own sort, but for the density and the pressure, which the solve writes;
+    sleeping rows (``awake``..n−1) stay where they are."""
     for comp in esper.components_for_entity(ent):
         if isinstance(comp, ParticleArray) and not isinstance(comp, (Density, Pressure)):
-            reorder(comp, grid, n)
+            reorder(comp, grid, n, awake)
 
 
 def rest_constraint_scale(kernel):

@@ -362,3 +362,13 @@ def _pair_passes(DIM, STORED):
 
 # (dimension, pair data) -> the passes; each compiles on its first call only
 PAIR_PASSES = {(dim, stored): _pair_passes(dim, stored) for dim in (2, 3) for stored in (False, True)}
+
+
+def hold_sleeping(s, x, moved, pressure, density, awake, n, scale):
+    """Sleeping rows (``awake``..n−1, in place in both orders: their x* is x, sorted already)
+    stay where they are in both Jacobi buffers, and push with the λ of their kept pressure,
+    λ = −p ρ0 dt² / (ρ² iterations) (``sim.pressures`` read backwards, a share an iteration):
+    the water above stands on them as on water (systems/sleep.py)."""
+    moved[awake:n] = x[awake:n]
+    rho = density[awake:n]
+    s.lam[awake:n] = -pressure[awake:n] * scale / (rho * rho)

@@ -39,6 +39,7 @@ from systems.core.parallel import parallel_kernel
 
 class PressureForce(esper.Processor):
     name = "pressure_force"
+    sleeping_rows = True     # computes the awake rows only (systems/sleep.py)
     requires = (Fluid, WCSPH, Position, Velocity, Mass, Density, Pressure, Acceleration, Kernel,
                 Material, FluidNeighbours, BoundaryParticles, BoundaryNeighbours)
 
@@ -50,14 +51,14 @@ class PressureForce(esper.Processor):
             phase = esper.try_component(ent, Phase)
             if phase is None:
                 wcsph_pressure_force(pos.data, vel.data, mass.data, rho.data, fluid.count,
-                                     nbrs.index, nbrs.count, boundary.position, boundary.volume,
+                                     fluid.awake, nbrs.index, nbrs.count, boundary.position, boundary.volume,
                                      bnbrs.index, bnbrs.count, kernel.h, kernel.spiky_grad,
                                      material.rest_density, eos.sound_speed, eos.gamma,
                                      eos.artificial_viscosity, p.data, eos.scratch, acc.data)
             else:
                 wcsph_pressure_force_phases(
-                    pos.data, vel.data, mass.data, rho.data, fluid.count, nbrs.index, nbrs.count,
-                    boundary.position, boundary.volume, bnbrs.index, bnbrs.count, kernel.h,
+                    pos.data, vel.data, mass.data, rho.data, fluid.count, fluid.awake, nbrs.index,
+                    nbrs.count, boundary.position, boundary.volume, bnbrs.index, bnbrs.count, kernel.h,
                     kernel.spiky_grad, phase.data, phase.rest_density, eos.sound_speed,
                     eos.gamma, eos.artificial_viscosity, p.data, eos.scratch, acc.data)
 
@@ -135,15 +136,17 @@ def add_acceleration(acc, i, ax, ay, az, wall, bx, by, bz):
 
 
 @parallel_kernel(fastmath=FASTMATH)
-def wcsph_pressure_force(pos, vel, mass, rho, n, index, count, b_pos, b_volume, b_index,
+def wcsph_pressure_force(pos, vel, mass, rho, n, awake, index, count, b_pos, b_volume, b_index,
                          b_count, h, c_grad, rest_density, sound_speed, gamma, alpha,
                          pressure, term, acc):
+    """Pressures and pᵢ/ρᵢ² of all n rows (a sleeping row's, from its kept density, are its
+    own again), the accelerations of the ``awake`` first (systems/sleep.py)."""
     for i in numba.prange(n):
         p = state_equation(rho[i], rest_density, sound_speed, gamma)
         pressure[i] = p
         term[i] = p / (rho[i] * rho[i])
     eps2, r_min, av = pair_constants(h, alpha, sound_speed)
-    for i in numba.prange(n):
+    for i in numba.prange(awake):
         p_over_rho2 = term[i]
         ax = 0.0
         ay = 0.0
@@ -167,8 +170,8 @@ def wcsph_pressure_force(pos, vel, mass, rho, n, index, count, b_pos, b_volume, 
 
 
 @parallel_kernel(fastmath=FASTMATH)
-def wcsph_pressure_force_phases(pos, vel, mass, rho, n, index, count, b_pos, b_volume, b_index,
-                                b_count, h, c_grad, phase, rest_density, sound_speed, gamma,
+def wcsph_pressure_force_phases(pos, vel, mass, rho, n, awake, index, count, b_pos, b_volume,
+                                b_index, b_count, h, c_grad, phase, rest_density, sound_speed, gamma,
                                 alpha, pressure, term, acc):
     """The several-materials form (module docstring): ρ0ᵢ = rest_density[phase[i]];
     ``term`` holds pᵢ/δᵢ² = pᵢ mᵢ²/ρᵢ²."""
@@ -178,7 +181,7 @@ def wcsph_pressure_force_phases(pos, vel, mass, rho, n, index, count, b_pos, b_v
         volume = mass[i] / rho[i]
         term[i] = p * volume * volume
     eps2, r_min, av = pair_constants(h, alpha, sound_speed)
-    for i in numba.prange(n):
+    for i in numba.prange(awake):
         t_i = term[i]
         inv_m = 1.0 / mass[i]
         ax = 0.0

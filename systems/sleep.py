@@ -24,8 +24,19 @@ The drag acts only on calm water: a splash, a falling blob or a stirred pool is 
 fast particle is enough).
 Slow flows (honey creeping down a slope) are calm too: give such a scene ``settle=None``.
 
-Sleep is the whole body's: one stirred corner keeps the whole pool awake. Particles that sleep
-one by one beside awake ones are not built (docs/performance.md, "Sleeping water").
+With ``particles=True`` particles also sleep one by one, beside awake ones (WCSPH and PBF
+bodies of one material): a particle whose neighbourhood has had nothing faster than ``speed``
+for ``after`` seconds sleeps; its density, forces, solver rows and integration are not computed
+and it keeps its last values, while it still serves as a neighbour of the awake ones — the
+water above stands on it with its kept pressure. The grid sorts sleeping rows after the awake
+ones (``Fluid.awake``, ``CellGrid.layers``), so each system computes a prefix of the rows.
+Once a frame, before it (systems/core/sleeping.py), a particle wakes when something within
+reach, or in the water above it, moves faster than twice ``speed`` — water, the stirrer, or
+the reach of any other system that says where it acts (``wake_boxes``) — and every particle
+wakes while a system that may write rows is active without saying it writes only the awake
+ones (``sleeping_rows``), the gravity changes or walls are added. The drag then acts on each
+particle with nothing faster than ``calm`` near it. With every particle asleep, the body
+sleeps whole.
 """
 import math
 from dataclasses import dataclass
@@ -34,7 +45,12 @@ import esper
 import numpy as np
 
 from systems.core import checks
-from systems.core.components import BoundaryParticles, Fluid, Gravity, Position, Velocity
+from systems.core.components import (BoundaryParticles, CellGrid, Fluid, Gravity, ListSkin,
+                                     Phase, Position, SleepRows, Velocity)
+from systems.core.grid import INDEX
+from systems.core.sleeping import (ASLEEP, CALM, COLUMNS, STILL, WAKE_FACTOR, drag_calm_rows,
+                                   heat_box, heat_columns, heat_moving_cells, settle_rows,
+                                   spread_heat)
 from systems.core.stages import CONSTRAINTS, FORCES, SOURCES
 
 STILL_SHARE = 0.01      # the share of particles that may be faster than ``speed``
@@ -55,6 +71,15 @@ class Sleep:
     velocities: np.ndarray | None = None
     gravity: np.ndarray | None = None
     walls: int = 0
+    # per-particle sleep: the frame's simulated seconds, and what waking every row watches
+    particles: bool = False
+    solver: str = ""
+    last_frame: float = 0.0
+    rows_gravity: np.ndarray | None = None
+    rows_walls: int = -1
+    # per cell: water or a system moves there, there or next to it (systems/core/sleeping.py)
+    hot: np.ndarray | None = None
+    near: np.ndarray | None = None
 
     def freeze(self, fluid, pos, vel, gravity, boundary):
         n = fluid.count
@@ -82,27 +107,135 @@ class SettleWater(esper.Processor):
     effect = "sleep"
     stage = FORCES
     requires = (Fluid, Sleep, Velocity)
+    sleeping_rows = True     # drags the awake rows only
 
     @staticmethod
-    def attach(sim, speed=0.02, after=1.0, settle=1.0, calm=0.5):
-        """Let the body fall asleep (module docstring); returns its ``Sleep``."""
+    def attach(sim, speed=0.02, after=1.0, settle=1.0, calm=0.5, particles=False):
+        """Let the body fall asleep (module docstring), one particle at a time with
+        ``particles``; returns its ``Sleep``."""
         speed = checks.number("speed", speed, positive=True)
         after = checks.number("after", after, non_negative=True)
         if settle is not None:
             settle = checks.number("settle", settle, positive=True)
         calm = checks.number("calm", calm, positive=True)
+        particles = checks.boolean("particles", particles)
         if sim.components_of(Sleep) is not None:
             raise ValueError("this body already has the sleep effect (remove_effect('sleep') "
                              "first to change its settings)")
-        sleep = Sleep(speed, after, settle, calm)
+        if particles:
+            why = rows_cannot_sleep(sim.solver, sim.components_of)
+            if why:
+                raise ValueError(f"sleep(particles=True): {why}")
+        sleep = Sleep(speed, after, settle, calm, particles=particles, solver=sim.solver)
         sim.attach(sleep)
+        if particles:
+            grid = sim.component(CellGrid)
+            sim.attach(SleepRows(np.zeros((sim.component(Fluid).capacity, COLUMNS),
+                                          sim.component(Position).data.dtype)))
+            set_layers(grid, sim.component(Fluid), sim.components_of(ListSkin), 2)
+            sleep.hot = np.zeros(len(grid.fill) // 2, np.uint8)
+            sleep.near = np.zeros_like(sleep.hot)
         return sleep
 
+    @staticmethod
+    def detach(sim):
+        """The sleep, and per-particle sleep's rows: every particle awake again."""
+        if sim.components_of(SleepRows) is not None:
+            sim.detach(SleepRows)
+            set_layers(sim.component(CellGrid), sim.component(Fluid), sim.components_of(ListSkin), 1)
+        sim.detach(Sleep)
+
     def process(self, dt):
-        for _, (fluid, sleep, vel) in esper.get_components(*self.requires):
-            if sleep.settle is not None and sleep.calm_now and dt > 0.0:
+        for ent, (fluid, sleep, vel) in esper.get_components(*self.requires):
+            if sleep.settle is None or dt <= 0.0:
+                continue
+            factor = vel.data.dtype.type(math.exp(-dt / sleep.settle))
+            rows = esper.try_component(ent, SleepRows)
+            if rows is not None:        # per-particle sleep: the calm rows, wherever they are
+                drag_calm_rows(vel.data, fluid.awake, rows.data, factor)
+            elif sleep.calm_now:
                 rows = vel.data[:fluid.count]
-                np.multiply(rows, rows.dtype.type(math.exp(-dt / sleep.settle)), out=rows)
+                np.multiply(rows, factor, out=rows)
+
+
+def rows_cannot_sleep(solver, component) -> str:
+    """Why this body's particles cannot sleep one by one ('' where they can)."""
+    if solver not in ("wcsph", "pbf"):
+        return f"the {solver} solver computes every row (wcsph and pbf sleep rows)"
+    if component(Phase) is not None:
+        return "a body of several materials computes every row"
+    return ""
+
+
+def set_layers(grid, fluid, skin, layers):
+    """The grid's cell starts in ``layers`` layers (2: awake rows, then sleeping ones), and
+    every row to be sorted afresh."""
+    cells = len(grid.fill) // grid.layers
+    grid.layers = layers
+    grid.start = np.zeros(layers * cells + 1, INDEX)
+    grid.fill = np.zeros(layers * cells, INDEX)
+    wake_rows(grid, fluid, skin)
+
+
+def wake_rows(grid, fluid, skin):
+    """The rows no longer sorted sleeping-last: every system computes all of them until the
+    grid sorts again (the next substep's first; lasting lists are built anew then)."""
+    fluid.asleep = 0
+    grid.sorted_rows = -1
+    grid.solver_sorted = False
+    if skin is not None:
+        skin.built_rows = -1
+
+
+def before_frame(systems):
+    """Per-particle sleep, once a frame before it (module docstring): which rows wake, which
+    fall asleep. A body whose rows changed re-sorts at the frame's first substep."""
+    for ent, (fluid, sleep, pos, vel, gravity) in _bodies():
+        rows = esper.try_component(ent, SleepRows)
+        if rows is None:
+            continue
+        grid = esper.component_for_entity(ent, CellGrid)
+        skin = esper.try_component(ent, ListSkin)
+        boundary = esper.try_component(ent, BoundaryParticles)
+        walls = len(boundary.position) if boundary is not None else 0
+        n = fluid.count
+        everyone = (sleep.rows_gravity is None or walls != sleep.rows_walls
+                    or not np.array_equal(gravity.vector, sleep.rows_gravity)
+                    or rows_cannot_sleep(sleep.solver, lambda kind, e=ent: esper.try_component(e, kind)))
+        boxes = []
+        for system in systems:
+            if not getattr(system, "sleeping_rows", False):
+                everyone = True
+            elif not at_rest(system, sleep.speed):
+                reach = getattr(system, "wake_boxes", None)
+                if reach is None:
+                    everyone = True
+                else:
+                    boxes += reach(sleep.last_frame)
+        sleep.rows_gravity, sleep.rows_walls = gravity.vector.copy(), walls
+        if everyone:                   # and the drag where the whole body is calm
+            if fluid.asleep or np.any(rows.data[:n, ASLEEP] != 0.0):
+                wake_rows(grid, fluid, skin)
+            rows.data[:n, STILL] = rows.data[:n, ASLEEP] = 0.0
+            rows.data[:n, CALM] = 1.0 if sleep.calm_now else 0.0
+            continue
+        hot = sleep.hot
+        hot[:] = 0
+        # bit k (MOVING, WAKING, FAST) for rows faster than speeds[k]; sleeping rows are slow
+        speeds = np.array([sleep.speed, WAKE_FACTOR * sleep.speed, sleep.calm])
+        heat_moving_cells(pos.data, vel.data, fluid.awake, speeds, sleep.last_frame, grid.origin,
+                          grid.inv_cell, grid.dims, hot)
+        for lo, hi in boxes:
+            heat_box(lo, hi, grid.origin, grid.inv_cell, grid.dims, hot)
+        g = gravity.vector
+        if np.any(g != 0.0):
+            axis = int(np.argmax(np.abs(g)))
+            heat_columns(hot, grid.dims, axis, bool(g[axis] < 0.0))
+        near = sleep.near
+        spread_heat(hot, grid.dims, near)
+        if settle_rows(pos.data, n, near, grid.origin, grid.inv_cell, grid.dims,
+                       sleep.last_frame, sleep.after, rows.data):
+            wake_rows(grid, fluid, skin)
 
 
 def at_rest(system, speed: float) -> bool:
@@ -146,6 +279,7 @@ def after_frame(systems, simulated: float):
     """After a frame that simulated: is each body's water calm, and still? A body still for
     ``after`` seconds, with every one of ``systems`` at rest, falls asleep."""
     for ent, (fluid, sleep, pos, vel, gravity) in _bodies():
+        sleep.last_frame = simulated
         n = fluid.count
         v = vel.data[:n]
         speed2 = np.einsum("ij,ij->i", v, v)

@@ -17,6 +17,7 @@ MODES = {"push": 0, "attract": 1}
 
 class Stir(esper.Processor):
     name = "stir"
+    sleeping_rows = True     # computes the awake rows only (systems/sleep.py)
     effect = "stir"
 
     @staticmethod
@@ -34,16 +35,36 @@ class Stir(esper.Processor):
         """No water within any stirrer's reach (systems/sleep.py)."""
         for _, stirrer in esper.get_component(Stirrer):
             for _, (fluid, pos, _, _) in esper.get_components(*self.fluid):
-                d = pos.data[:fluid.count] - stirrer.position
-                if np.any(np.einsum("ij,ij->i", d, d) < stirrer.radius ** 2):
+                if any_within(pos.data, fluid.count, stirrer.position, stirrer.radius):
                     return False
         return True
+
+    def wake_boxes(self, frame_dt):
+        """Where the stirrers may push within a frame: their reach, and as far as they move."""
+        boxes = []
+        for _, stirrer in esper.get_component(Stirrer):
+            reach = stirrer.radius + float(np.linalg.norm(stirrer.velocity)) * frame_dt
+            boxes.append((stirrer.position - reach, stirrer.position + reach))
+        return boxes
 
     def process(self, dt):
         for _, stirrer in esper.get_component(Stirrer):
             for _, (fluid, pos, vel, acc) in esper.get_components(*self.fluid):
-                stir(pos.data, vel.data, fluid.count, stirrer.position, stirrer.velocity,
+                stir(pos.data, vel.data, fluid.awake, stirrer.position, stirrer.velocity,
                      stirrer.radius, stirrer.strength, MODES[stirrer.mode], acc.data)
+
+
+@numba.njit(cache=True)
+def any_within(pos, n, centre, radius):
+    """Whether any of rows 0..n-1 lies within ``radius`` of ``centre`` (stops at the first)."""
+    for i in range(n):
+        d2 = 0.0
+        for d in range(pos.shape[1]):
+            e = pos[i, d] - centre[d]
+            d2 += e * e
+        if d2 < radius * radius:
+            return True
+    return False
 
 
 @parallel_kernel(fastmath=FASTMATH)

@@ -62,6 +62,7 @@ class StirSweep:
 
 class SweepStirrer(esper.Processor):
     name = "stir_sweep"
+    sleeping_rows = True     # touches no rows (systems/sleep.py)
     effect = "sweep"
     stage = SOURCES
     requires = (Fluid, StirSweep)
@@ -79,6 +80,10 @@ class SweepStirrer(esper.Processor):
         sweep = StirSweep(path, Stirrer(pos.copy(), vel.copy(), radius, strength, "push"))
         sim.attach(sweep)
         return sweep
+
+    def wake_boxes(self, frame_dt):
+        """None: it moves only its stirrer, whose pushing is systems/stir.py's."""
+        return []
 
     @staticmethod
     def detach(sim):

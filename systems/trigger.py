@@ -122,6 +122,7 @@ class Triggers(esper.Processor):
     """Once a frame: each trigger's reading, its state, and the events it causes."""
     name = "trigger"
     effect = "trigger"
+    sleeping_rows = True     # reads every row (sleeping ones too), writes none (systems/sleep.py)
     stage = FRAME
     requires = (Trigger,)
     fluid = (Fluid, Position, Velocity, Mass, Material, Kernel)

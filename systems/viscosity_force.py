@@ -28,6 +28,7 @@ VISCOSITY_SOLVERS = ("auto", "explicit", "implicit")
 
 class ViscosityForce(esper.Processor):
     name = "viscosity_force"
+    sleeping_rows = True     # computes the awake rows only (systems/sleep.py)
     effect = "viscosity"
 
     @staticmethod
@@ -55,11 +56,11 @@ class ViscosityForce(esper.Processor):
                 esper.get_components(*self.requires):
             phase = esper.try_component(ent, Phase)
             if phase is None:
-                explicit_viscosity(pos.data, vel.data, mass.data, rho.data, fluid.count,
+                explicit_viscosity(pos.data, vel.data, mass.data, rho.data, fluid.awake,
                                    nbrs.index, nbrs.count, kernel.h, kernel.viscosity_laplacian,
                                    visc.dynamic, acc.data)
             else:
-                explicit_viscosity_phases(pos.data, vel.data, mass.data, rho.data, fluid.count,
+                explicit_viscosity_phases(pos.data, vel.data, mass.data, rho.data, fluid.awake,
                                           nbrs.index, nbrs.count, kernel.h,
                                           kernel.viscosity_laplacian, phase.data,
                                           phase.pair_viscosity, acc.data)

@@ -26,6 +26,7 @@ class XSPH:
 
 class XSPHSmoothing(esper.Processor):
     name = "xsph"
+    sleeping_rows = True     # computes the awake rows only (systems/sleep.py)
     requires = (Fluid, XSPH, Position, Velocity, Mass, Density, Acceleration, Kernel,
                 FluidNeighbours)
 
@@ -34,7 +35,7 @@ class XSPHSmoothing(esper.Processor):
             return
         for _, (fluid, xsph, pos, vel, mass, rho, acc, kernel, nbrs) in \
                 esper.get_components(*self.requires):
-            xsph_smoothing(pos.data, vel.data, mass.data, rho.data, fluid.count, nbrs.index,
+            xsph_smoothing(pos.data, vel.data, mass.data, rho.data, fluid.awake, nbrs.index,
                            nbrs.count, kernel.h, kernel.density_code, kernel.density_constant,
                            xsph.strength / dt, acc.data)
 

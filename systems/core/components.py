@@ -19,11 +19,19 @@ import numpy as np
 # --- the body itself -------------------------------------------------------------------------
 @dataclass(eq=False)
 class Fluid:
-    """Marks an entity as a body of fluid: how many particle rows are active, of how many."""
+    """Marks an entity as a body of fluid: how many particle rows are active, of how many.
+    With per-particle sleep (systems/sleep.py) the last ``asleep`` of the ``count`` live rows
+    sleep: the systems compute rows ``0..awake-1`` only, and read the others as neighbours."""
     dim: int
     count: int = 0
     capacity: int = 0
     next_id: int = 0      # next stable particle id to hand out
+    asleep: int = 0       # sleeping rows at the end of the live ones (0 unless sorted so)
+
+    @property
+    def awake(self) -> int:
+        """The rows the systems compute: ``count`` less the sleeping ones at the end."""
+        return self.count - self.asleep
 
 
 @dataclass(eq=False)
@@ -178,6 +186,12 @@ class Pressure(ParticleArray):
     recomputed = True
 
 
+class SleepRows(ParticleArray):
+    """(capacity, 3) in the body's float type: each particle's seconds of stillness, 1.0 where
+    it sleeps and 1.0 where it is calm (per-particle sleep: systems/sleep.py,
+    systems/core/sleeping.py)."""
+
+
 class Acceleration(ParticleArray):
     """(capacity, dim) m/s²: forces per unit mass, summed by the force systems each substep and
     consumed (and cleared) by Integrate."""
@@ -223,6 +237,9 @@ class CellGrid:
     solver_sorted: bool = False
     # how far the solver's corrections may have moved the rows since its sort (m)
     solver_drift: float = 0.0
+    # 2 with per-particle sleep: ``start`` has 2·cells + 1 entries, awake rows' cells first,
+    # then the sleeping rows' (systems/sleep.py), and lists scan both
+    layers: int = 1
 
     def holds_solver_lists(self, n):
         """Whether the lists and densities in place are the solver's from the last substep, for

@@ -66,10 +66,36 @@ def counting_sort(n, cell, start, fill, order):
         fill[c] += 1
 
 
-def sort_by_cell(pos, n, origin, inv_cell, dims, start, fill, cell, order):
-    """Cells of rows 0..n-1, then the counting sort (``cell`` and ``fill`` are scratch)."""
+def sort_by_cell(pos, n, origin, inv_cell, dims, start, fill, cell, order, sleeping=None):
+    """Cells of rows 0..n-1, then the counting sort (``cell`` and ``fill`` are scratch).
+    ``sleeping`` (per-particle sleep's (rows, 2) SleepRows: column 1 is 1.0 where a row
+    sleeps) sorts the sleeping rows after
+    the awake ones, each part by cell, into a ``start`` of two layers of cells; returns how
+    many rows sleep."""
     assign_cells(pos, n, origin, inv_cell, dims, cell)
+    if sleeping is not None:
+        cells = (start.shape[0] - 1) // 2
+        layer_cells(sleeping, n, cells, cell)
     counting_sort(n, cell, start, fill, order)
+    return 0 if sleeping is None else n - int(start[(start.shape[0] - 1) // 2])
+
+
+def sort_awake_by_cell(pos, awake, n, origin, inv_cell, dims, start, fill, cell, order):
+    """Per-particle sleep, the sleeping rows ``awake``..n−1 in place since the sort that put
+    them last (their cells are ``start``'s second layer, still): the awake rows only, by
+    cell, into the first layer; the sleeping rows keep their places (order[k] = k)."""
+    cells = (start.shape[0] - 1) // 2
+    assign_cells(pos, awake, origin, inv_cell, dims, cell)
+    counting_sort(awake, cell, start[:cells + 1], fill[:cells], order)
+    order[awake:n] = np.arange(awake, n, dtype=order.dtype)
+
+
+@parallel_kernel()
+def layer_cells(sleeping, n, cells, cell):
+    """A sleeping row's cell moves to the second layer (c + cells)."""
+    for i in numba.prange(n):
+        if sleeping[i, 1] != 0.0:
+            cell[i] += cells
 
 
 def words(a):
@@ -128,6 +154,42 @@ def squared_distance(px, py, pz, other, j, three_d):
     return dx * dx + dy * dy + dz * dz
 
 
+@numba.njit(inline="always", cache=True)
+def scan_cells(px, py, pz, ix, iy, iz, reach, layer_start, other, other_start, dims, h2, flat,
+               first, stride, k, three_d):
+    """Append to row ``first``'s list (k entries so far) the rows of ``other`` within h of
+    (px, py, pz) in the cells within ``reach`` of (ix, iy, iz), whose runs start at
+    ``other_start[layer_start + cell]``; returns the new k (build_neighbour_lists)."""
+    nx = dims[0]
+    ny = dims[1]
+    x_lo = max(ix - reach, 0)
+    x_hi = min(ix + reach, nx - 1)
+    z_lo = max(iz - reach, 0) if three_d else 0
+    z_hi = min(iz + reach, dims[2] - 1) if three_d else 0
+    for zz in range(z_lo, z_hi + 1):
+        for yy in range(max(iy - reach, 0), min(iy + reach, ny - 1) + 1):
+            row = (zz * ny + yy) * nx + layer_start
+            for candidate in range(other_start[row + x_lo], other_start[row + x_hi + 1]):
+                j = numba.uint32(candidate)     # unsigned: no wraparound (``neighbour``)
+                r2 = squared_distance(px, py, pz, other, j, three_d)
+                # no branch on the distance: every candidate is written to the next free
+                # slot and kept only if within h. Where the water is stirred that test's
+                # outcome is random and a branch on it mispredicts: measured on the pool
+                # of 10,000 after 1 s of stirring, 129 → 70 ns a particle (1 thread); on
+                # still water, where the branch is predictable, 50 → 70
+                if k < stride:          # predictable: false only in an overflowing list
+                    flat[first + numba.uint64(k)] = j
+                k += r2 < h2
+    return k
+
+
+@numba.njit(inline="always", cache=True)
+def scan_reach(h2, drift, inv_cell):
+    """Cells to scan each way: 1 when h is the cell size (the tolerance keeps rounding of
+    √(h²)/h from asking for a second ring)."""
+    return max(int(math.ceil((math.sqrt(h2) + drift) * inv_cell - 1e-9)), 1)
+
+
 @parallel_kernel()
 def build_neighbour_lists(pos, n, other, other_start, origin, inv_cell, dims, h2, index, count,
                           drift=0.0):
@@ -136,41 +198,45 @@ def build_neighbour_lists(pos, n, other, other_start, origin, inv_cell, dims, h2
     squared: the scan then reaches ⌈h/cell⌉ cells each way, ⌈(h + drift)/cell⌉ where rows may
     have left the cells they were sorted into by up to ``drift``. Returns the largest count:
     when it exceeds the stride of ``index`` the lists are truncated and the caller must grow
-    and rerun."""
+    and rerun. A ``start`` of two layers of cells (per-particle sleep) takes
+    ``build_layered_lists``."""
     stride = index.shape[1]
     flat = index.reshape(-1)      # row i is flat[i·stride:]: a flat store, LLVM's bounds known
-    nx = dims[0]
-    ny = dims[1]
     three_d = pos.shape[1] == 3
-    # cells to scan each way: 1 when h is the cell size (the tolerance keeps rounding of
-    # √(h²)/h from asking for a second ring)
-    reach = max(int(math.ceil((math.sqrt(h2) + drift) * inv_cell - 1e-9)), 1)
+    reach = scan_reach(h2, drift, inv_cell)
     most = 0
     for i in numba.prange(n):
         ix, iy, iz = cell_coords(pos, i, origin, inv_cell, dims)
-        x_lo = max(ix - reach, 0)
-        x_hi = min(ix + reach, nx - 1)
-        z_lo = max(iz - reach, 0) if three_d else 0
-        z_hi = min(iz + reach, dims[2] - 1) if three_d else 0
-        px = pos[i, 0]            # read once: the stores into the lists cannot change them
-        py = pos[i, 1]
-        pz = pos[i, pos.shape[1] - 1]      # (y again in 2D, unused there)
         first = numba.uint64(i) * numba.uint64(stride)
-        k = 0
-        for zz in range(z_lo, z_hi + 1):
-            for yy in range(max(iy - reach, 0), min(iy + reach, ny - 1) + 1):
-                row = (zz * ny + yy) * nx
-                for candidate in range(other_start[row + x_lo], other_start[row + x_hi + 1]):
-                    j = numba.uint32(candidate)     # unsigned: no wraparound (``neighbour``)
-                    r2 = squared_distance(px, py, pz, other, j, three_d)
-                    # no branch on the distance: every candidate is written to the next free
-                    # slot and kept only if within h. Where the water is stirred that test's
-                    # outcome is random and a branch on it mispredicts: measured on the pool
-                    # of 10,000 after 1 s of stirring, 129 → 70 ns a particle (1 thread); on
-                    # still water, where the branch is predictable, 50 → 70
-                    if k < stride:          # predictable: false only in an overflowing list
-                        flat[first + numba.uint64(k)] = j
-                    k += r2 < h2
+        # the position read once: the stores into the lists cannot change it (z: y in 2D)
+        k = scan_cells(pos[i, 0], pos[i, 1], pos[i, pos.shape[1] - 1], ix, iy, iz, reach, 0,
+                       other, other_start, dims, h2, flat, first, stride, 0, three_d)
+        count[i] = min(k, stride)
+        most = max(most, k)
+    return most
+
+
+@parallel_kernel()
+def build_layered_lists(pos, n, other, other_start, origin, inv_cell, dims, h2, index, count,
+                        drift=0.0):
+    """``build_neighbour_lists`` over a ``start`` of two layers of cells (per-particle sleep:
+    the awake rows' cells, then the sleeping rows'): each row scans its cells in both."""
+    stride = index.shape[1]
+    flat = index.reshape(-1)
+    three_d = pos.shape[1] == 3
+    reach = scan_reach(h2, drift, inv_cell)
+    cells = dims[0] * dims[1] * dims[2]
+    most = 0
+    for i in numba.prange(n):
+        ix, iy, iz = cell_coords(pos, i, origin, inv_cell, dims)
+        first = numba.uint64(i) * numba.uint64(stride)
+        px = pos[i, 0]
+        py = pos[i, 1]
+        pz = pos[i, pos.shape[1] - 1]
+        k = scan_cells(px, py, pz, ix, iy, iz, reach, 0, other, other_start, dims, h2, flat,
+                       first, stride, 0, three_d)
+        k = scan_cells(px, py, pz, ix, iy, iz, reach, cells, other, other_start, dims, h2, flat,
+                       first, stride, k, three_d)
         count[i] = min(k, stride)
         most = max(most, k)
     return most

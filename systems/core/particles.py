@@ -92,7 +92,10 @@ def remove(components, keep):
 
 
 def _rows_changed(components):
-    """Lasting neighbour lists no longer describe the rows: built anew at the next substep."""
+    """Lasting neighbour lists no longer describe the rows: built anew at the next substep;
+    sleeping rows are no longer all at the end: every row computes until the grid sorts."""
+    for fluid in _find(components, Fluid):
+        fluid.asleep = 0
     for skin in _find(components, ListSkin):
         skin.built_rows = -1
 
