@@ -83,6 +83,8 @@ def parse_args(argv=None):
     p.add_argument("--lists", action="store_true", help="lasting neighbour lists against none")
     p.add_argument("--one-search", action="store_true", help="the pool, PBF's one search or not")
     p.add_argument("--sleep", action="store_true", help="the game pool stirred, then asleep")
+    p.add_argument("--sleep-rows", action="store_true",
+                   help="per-particle sleep: the game pool in two basins, one stirred")
     p.add_argument("--peer", action="store_true", help="SPlisHSPlasH and Flot alternated, 5 "
                    "rounds (demo/bench_peers.py; pip install pysplishsplash; ~1 min)")
     p.add_argument("--rows", default=None, help="with --drops: the rows (demo/bench_drops.py) "
@@ -355,6 +357,10 @@ def main(argv=None):
     if args.budget is not None:
         from demo.bench_budget import print_rows, run as budget_rows
         return print_rows(budget_rows(args.particles, args.budget, args.preset, 5 * args.frames))
+    if args.sleep_rows:
+        from demo.bench_sleep_rows import print_rows as print_sleep_rows, run as sleep_rows_run
+        result = sleep_rows_run(args.particles)
+        return _json(args, result) if args.json else print_sleep_rows(result)
     if args.sleep:
         from demo.bench_sleep import print_rows as print_sleep, run as sleep_rows
         result = sleep_rows(args.particles)

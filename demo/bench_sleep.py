@@ -20,7 +20,8 @@ import time
 import numpy as np
 
 from engine import measures, scenes
-from systems.sleep import Sleep
+from systems.core.components import CellGrid, Fluid, SleepRows
+from systems.sleep import Sleep, wake_rows
 
 FRAME = 1.0 / 60.0
 
@@ -39,9 +40,10 @@ def timed(sim, frames):
     return ms, infos
 
 
-def fall_asleep(particles=20000, stirred_frames=120, limit_s=60.0, dtype="float32"):
+def fall_asleep(particles=20000, stirred_frames=120, limit_s=60.0, dtype="float32",
+                per_particle=False):
     sim = scenes.build("pool", particles=particles, dtype=dtype)
-    sim.add_effect("sleep")
+    sim.add_effect("sleep", particles=per_particle)
     timed(sim, 60)                                   # compile, and the sweep gets going
     stirred, _ = timed(sim, stirred_frames)
     sim.remove_effect("sweep")
@@ -64,17 +66,22 @@ def mean_density(sim):
     return float(np.mean(measures.densities_now(sim)))
 
 
-def blob_drop(snap, particles, awake, offset=0.0, wait=60, after=90):
+def blob_drop(snap, particles, awake, offset=0.0, wait=60, after=90, per_particle=False):
     """The pool from ``snap`` (asleep), ``wait`` frames on (asleep, or awake with the same
     drag), then a 0.5 m square blob 0.5 m above the middle: (crest m, speed m/s, ms of the
-    frame that dropped it, the surface under the drop before it m)."""
+    frame that dropped it, the surface under the drop before it m). ``per_particle``: the
+    snapshot's pool slept particle by particle, and wakes so."""
     sim = scenes.build("pool", particles=particles, stir=False, dtype="float64")
-    sim.add_effect("sleep")
+    sim.add_effect("sleep", particles=per_particle)
     sim.restore(snap)
     if awake:
         nap = sim.component(Sleep)
         nap.after = math.inf
         nap.wake()
+        rows = sim.components_of(SleepRows)
+        if rows is not None:                # every particle awake, for good
+            rows.data[:] = 0.0
+            wake_rows(sim.component(CellGrid), sim.component(Fluid), None)
     for _ in range(wait):
         sim.step(FRAME)
     width = float(sim.domain[1][0])
@@ -126,6 +133,13 @@ def run(particles=20000, asleep_frames=120):
     drops = {"asleep": blob_drop(snap, particles, awake=False),
              "awake": blob_drop(snap, particles, awake=True),
              "awake, blob 1e-9 m aside": blob_drop(snap, particles, awake=True, offset=1e-9)}
+    rows, r["per_particle"] = fall_asleep(particles, dtype="float64", per_particle=True)
+    if r["per_particle"]["asleep"]:
+        snap = rows.snapshot()
+        drops["asleep particle by particle"] = blob_drop(snap, particles, awake=False,
+                                                         per_particle=True)
+        drops["the same pool, kept awake"] = blob_drop(snap, particles, awake=True,
+                                                       per_particle=True)
     r["drops"] = drops
     return r
 
@@ -155,8 +169,15 @@ def print_rows(r):
     print("  |---|---|---|---|---|")
     for name, (crest, speed, ms, top) in d.items():
         print(f"  | {name} | {top:.4f} | {1e3 * crest:.2f} | {speed:.3f} | {ms:.2f} |")
-    (ca, sa, _, _), (cb, sb, _, _), (cc, sc, _, _) = d.values()
-    for label, x, y, z in (("crest", ca, cb, cc), ("wave speed", sa, sb, sc)):
-        ok = abs(x - y) <= 2 * abs(y - z)
-        print(f"  {label}: |asleep − awake| {abs(x - y):.3g} vs 2 × |awake − awake(1e-9)| "
-              f"{2 * abs(y - z):.3g}: {'met' if ok else 'NOT met'}")
+    # what separates two awake runs: the awake pool and the same with the blob 1e-9 m aside
+    (cb, sb, _, _), (cc, sc, _, _) = d["awake"], d["awake, blob 1e-9 m aside"]
+    bounds = (2 * abs(cb - cc), 2 * abs(sb - sc))
+    for name, against in (("asleep", "awake"),
+                          ("asleep particle by particle", "the same pool, kept awake")):
+        if name not in d:
+            continue
+        (ca, sa, _, _), (cw, sw, _, _) = d[name], d[against]
+        for label, x, y, bound in (("crest", ca, cw, bounds[0]), ("wave speed", sa, sw, bounds[1])):
+            ok = abs(x - y) <= bound
+            print(f"  {name}, {label}: |asleep − {against}| {abs(x - y):.3g} vs 2 × |awake − "
+                  f"awake(1e-9)| {bound:.3g}: {'met' if ok else 'NOT met'}")
