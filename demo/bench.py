@@ -22,6 +22,7 @@ Kernel compilation (or the numba cache load) happens in a warm-up run on a small
 and is reported as ``compile_s``, excluded from every other figure.
 """
 import argparse
+import importlib
 import json
 import os
 import statistics
@@ -83,8 +84,7 @@ def parse_args(argv=None):
     p.add_argument("--lists", action="store_true", help="lasting neighbour lists against none")
     p.add_argument("--one-search", action="store_true", help="the pool, PBF's one search or not")
     p.add_argument("--sleep", action="store_true", help="the game pool stirred, then asleep")
-    p.add_argument("--sleep-rows", action="store_true",
-                   help="per-particle sleep: the game pool in two basins, one stirred")
+    p.add_argument("--sleep-rows", action="store_true", help="per-particle sleep, two basins")
     p.add_argument("--peer", action="store_true", help="SPlisHSPlasH and Flot alternated, 5 "
                    "rounds (demo/bench_peers.py; pip install pysplishsplash; ~1 min)")
     p.add_argument("--rows", default=None, help="with --drops: the rows (demo/bench_drops.py) "
@@ -311,10 +311,7 @@ def main(argv=None):
     if args.wait_policy == "both":
         rest = [a for a in argv if a not in ("--wait-policy", "both", "--json",
                                              "--wait-policy=both")]
-        rows = compare_policies(rest)
-        if args.json:
-            print(json.dumps(rows))
-        return
+        return _json(args, compare_policies(rest))
     if args.wait_policy and not _policy_in_environment(args.wait_policy):
         env = dict(os.environ, FLOT_OMP_WAIT_POLICY=args.wait_policy)
         env.pop("OMP_WAIT_POLICY", None)         # else it would win over FLOT_OMP_WAIT_POLICY
@@ -357,14 +354,11 @@ def main(argv=None):
     if args.budget is not None:
         from demo.bench_budget import print_rows, run as budget_rows
         return print_rows(budget_rows(args.particles, args.budget, args.preset, 5 * args.frames))
-    if args.sleep_rows:
-        from demo.bench_sleep_rows import print_rows as print_sleep_rows, run as sleep_rows_run
-        result = sleep_rows_run(args.particles)
-        return _json(args, result) if args.json else print_sleep_rows(result)
-    if args.sleep:
-        from demo.bench_sleep import print_rows as print_sleep, run as sleep_rows
-        result = sleep_rows(args.particles)
-        return _json(args, result) if args.json else print_sleep(result)
+    if args.sleep or args.sleep_rows:           # the island's, or per-particle sleep's
+        bench = importlib.import_module("demo.bench_sleep_rows" if args.sleep_rows else
+                                        "demo.bench_sleep")
+        result = bench.run(args.particles)
+        return _json(args, result) if args.json else bench.print_rows(result)
     if args.lists:
         from demo.bench_lists import run as list_rows
         count = args.particles if any(a.startswith("--particles") for a in argv) else 5000
