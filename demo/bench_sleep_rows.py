@@ -10,14 +10,12 @@ the right basin's surface height and mean density from the frame before its firs
 slept to the end, and its fastest particle then.
 """
 import statistics
-import time
 
 import numpy as np
 
+from demo.bench_sleep import FRAME, timed
 from engine import scenes
 from systems.core.components import Fluid, SleepRows
-
-FRAME = 1.0 / 60.0
 
 
 def basins(particles, per_particle):
@@ -39,19 +37,10 @@ def right_basin(sim, wall):
     return right, float(sim.positions[right, 1].max()), float(sim.densities[right].mean())
 
 
-def timed(sim, frames):
-    ms = []
-    for _ in range(frames):
-        t0 = time.perf_counter()
-        sim.step(FRAME)
-        ms.append(1e3 * (time.perf_counter() - t0))
-    return ms
-
-
 def run(particles=20000, frames=60, rounds=3, limit_s=60.0):
     rows, wall = basins(particles, True)
     island, _ = basins(particles, False)
-    timed(island, 30)                                   # compile both
+    timed(island, 30)                                   # compile both (ms, step infos)
     fluid = rows.component(Fluid)
     before, k = None, 0
     while k < limit_s / FRAME:
@@ -67,8 +56,8 @@ def run(particles=20000, frames=60, rounds=3, limit_s=60.0):
     slept = dict(right_asleep=k < limit_s / FRAME)
     per, whole = [], []
     for _ in range(rounds):
-        per += timed(rows, frames)
-        whole += timed(island, frames)
+        per += timed(rows, frames)[0]
+        whole += timed(island, frames)[0]
     right, top, rho = right_basin(rows, wall)
     return dict(particles=rows.count, frames_to_sleep=k, **slept,
                 asleep_share=fluid.asleep / fluid.count,

@@ -65,7 +65,7 @@ from systems.core.components import (Acceleration, BoundaryNeighbours, BoundaryP
 from systems.core.grid import gather_rows, scatter_rows, sort_awake_by_cell, sort_by_cell
 from systems.neighbour_grid import fill_lists, filter_lists, largest_move2, reorder
 from systems.core.kernels import FASTMATH, density_w, fixed_order_mean
-from systems.core.lattice import lattice_sites, lattice_kernel_sum
+from systems.core.lattice import rest_constraint_scale
 from systems.core.pairs import PairData
 from systems.core.runtime import record_pass
 from systems.core.parallel import parallel_kernel
@@ -327,18 +327,6 @@ def take_sorted_order(ent, grid, n, awake):
     for comp in esper.components_for_entity(ent):
         if isinstance(comp, ParticleArray) and not isinstance(comp, (Density, Pressure)):
             reorder(comp, grid, n, awake)
-
-
-def rest_constraint_scale(kernel):
-    """D0 = Σⱼ |(mⱼ/ρ0) ∇Wᵢⱼ|² over the rest lattice around one particle (its own gradient
-    term vanishes there by symmetry)."""
-    _, r = lattice_sites(kernel.spacing, kernel.h, kernel.dim)
-    inside = (r > 0) & (r < kernel.h)
-    r = r[inside]
-    volume = 1.0 / lattice_kernel_sum(kernel.spacing, kernel.h, kernel.dim,
-                                      kernel.density_code)
-    grad = kernel.spiky_grad * (kernel.h - r) ** 2
-    return float(np.sum((volume * grad) ** 2))
 
 
 @parallel_kernel(fastmath=FASTMATH)

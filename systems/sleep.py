@@ -71,8 +71,8 @@ class Sleep:
     velocities: np.ndarray | None = None
     gravity: np.ndarray | None = None
     walls: int = 0
-    # per-particle sleep: the frame's simulated seconds, and what waking every row watches
-    particles: bool = False
+    # per-particle sleep: the body's solver, the frame's simulated seconds, and what waking
+    # every row watches
     solver: str = ""
     last_frame: float = 0.0
     rows_gravity: np.ndarray | None = None
@@ -126,7 +126,7 @@ class SettleWater(esper.Processor):
             why = rows_cannot_sleep(sim.solver, sim.components_of)
             if why:
                 raise ValueError(f"sleep(particles=True): {why}")
-        sleep = Sleep(speed, after, settle, calm, particles=particles, solver=sim.solver)
+        sleep = Sleep(speed, after, settle, calm, solver=sim.solver)
         sim.attach(sleep)
         if particles:
             grid = sim.component(CellGrid)

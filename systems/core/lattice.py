@@ -202,3 +202,16 @@ def shear_stiffness(spacing: float, h: float, dim: int, kind: str = "cubic",
     weight = np.minimum((k * k).sum(axis=1), 1.0)[:, None]
     across = np.where(along < 0.7, values / weight, np.inf)
     return float(across.min() / np.abs(d1 / r).sum())
+
+
+def rest_constraint_scale(kernel):
+    """PBF's constraint scale D0 = Σⱼ |(mⱼ/ρ0) ∇Wᵢⱼ|² over the rest lattice around one
+    particle of ``kernel`` (a Kernel component; its own gradient term vanishes there by
+    symmetry): systems/pbf.py's ε and s_corr are in its units."""
+    _, r = lattice_sites(kernel.spacing, kernel.h, kernel.dim)
+    inside = (r > 0) & (r < kernel.h)
+    r = r[inside]
+    volume = 1.0 / lattice_kernel_sum(kernel.spacing, kernel.h, kernel.dim,
+                                      kernel.density_code)
+    grad = kernel.spiky_grad * (kernel.h - r) ** 2
+    return float(np.sum((volume * grad) ** 2))
