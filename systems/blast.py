@@ -50,8 +50,14 @@ class ApplyBlasts(esper.Processor):
     name = "blast"
     effect = "blast"
     one_shot = True     # a kick, not something the body goes on simulating: not in sim.effects
+    sleeping_rows = True     # kicks the awake rows, its balls woken first (systems/sleep.py)
     stage = SOURCES
     requires = (BlastQueue,)
+
+    def wake_boxes(self, frame_dt):
+        """The queued blasts' reach: the particles in it wake before the kick."""
+        return [(it.centre - it.radius, it.centre + it.radius)
+                for _, queue in esper.get_component(BlastQueue) for it in queue.items]
 
     @staticmethod
     def attach(sim, centre, radius, strength):
@@ -71,7 +77,7 @@ def _apply(fluid, pos, vel, items):
     centres = np.ascontiguousarray(np.array([it.centre for it in items], np.float64).reshape(-1, dim))
     radii = np.array([it.radius for it in items], np.float64)
     strengths = np.array([it.strength for it in items], np.float64)
-    add_blasts(pos.data, vel.data, fluid.count, centres, radii, strengths)
+    add_blasts(pos.data, vel.data, fluid.awake, centres, radii, strengths)
 
 
 @parallel_kernel(fastmath=FASTMATH)

@@ -24,6 +24,7 @@ class Drain:
 class DrainParticles(esper.Processor):
     name = "drain"
     effect = "drain"
+    sleeping_rows = True     # removes rows from its box, which wakes first (systems/sleep.py)
     stage = SOURCES
     requires = (Fluid, Drain, Position)
 
@@ -42,6 +43,12 @@ class DrainParticles(esper.Processor):
         """No water in any drain (systems/sleep.py)."""
         return not any(inside(drain, pos.data[:fluid.count]).any()
                        for _, (fluid, drain, pos) in esper.get_components(*self.requires))
+
+    def wake_boxes(self, frame_dt):
+        """The boxes of the drains with water in them: that water, and the water beside it
+        that flows in after it, wakes."""
+        return [(drain.lo, drain.hi) for _, (fluid, drain, pos) in esper.get_components(*self.requires)
+                if inside(drain, pos.data[:fluid.count]).any()]
 
     def process(self, dt):
         for ent, (fluid, drain, pos) in esper.get_components(*self.requires):

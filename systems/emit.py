@@ -55,6 +55,7 @@ class Emitter:
 class Emit(esper.Processor):
     name = "emit"
     effect = "emitter"
+    sleeping_rows = True     # adds awake rows, writes none (systems/sleep.py)
     stage = SOURCES
     requires = (Fluid, Emitter, Kernel)
 
@@ -92,6 +93,18 @@ class Emit(esper.Processor):
     def at_rest(self, speed):
         """No nozzle is on (systems/sleep.py)."""
         return not any(e.on for _, (_, e, _) in esper.get_components(*self.requires))
+
+    def wake_boxes(self, frame_dt):
+        """Where a nozzle that is on lays rows within a frame: its mouth, and as far as the
+        newest rows travel (the water they land in wakes before they reach it)."""
+        boxes = []
+        for _, (_fluid, emitter, kernel) in esper.get_components(*self.requires):
+            if emitter.on:
+                mouth = emitter.position + emitter.mouth(kernel.spacing)
+                reach = (emitter.speed * frame_dt + kernel.spacing) * emitter.direction
+                ends = np.concatenate([mouth, mouth + reach])
+                boxes.append((ends.min(axis=0), ends.max(axis=0)))
+        return boxes
 
     def process(self, dt):
         for ent, (_fluid, emitter, kernel) in esper.get_components(*self.requires):

@@ -22,6 +22,8 @@ class GravityTurnRate:
 class GravityTurn(esper.Processor):
     name = "gravity_turn"
     effect = "gravity"
+    # touches no rows; while it turns, with no wake_boxes, every particle wakes (systems/sleep.py)
+    sleeping_rows = True
     stage = SOURCES
     requires = (Fluid, Gravity, GravityTurnRate)
 

@@ -36,7 +36,7 @@ import numpy as np
 from systems.core import checks
 from systems.core.components import Fluid, Position, StepControl, Velocity
 from systems.core.kernels import FASTMATH
-from systems.core.regions import inside, region as checked_region
+from systems.core.regions import inside, packed_bounds, region as checked_region
 from systems.core.stages import SOURCES
 from systems.core.parallel import parallel_kernel
 
@@ -89,8 +89,14 @@ class ApplyImpulses(esper.Processor):
     name = "impulse"
     effect = "impulse"
     one_shot = True     # a kick, not something the body goes on simulating: not in sim.effects
+    sleeping_rows = True     # kicks the awake rows, its regions woken first (systems/sleep.py)
     stage = SOURCES
     requires = (ImpulseQueue,)
+
+    def wake_boxes(self, frame_dt):
+        """The queued impulses' regions: the particles in them wake before the kick."""
+        return [packed_bounds(it.kind, it.a, it.b)
+                for _, queue in esper.get_component(ImpulseQueue) for it in queue.items]
 
     @staticmethod
     def attach(sim, region, delta_v):
@@ -110,7 +116,7 @@ def _apply(fluid, pos, vel, items):
     a = np.ascontiguousarray(np.array([it.a for it in items], np.float64).reshape(-1, dim))
     b = np.ascontiguousarray(np.array([it.b for it in items], np.float64).reshape(-1, dim))
     dv = np.ascontiguousarray(np.array([it.delta_v for it in items], np.float64).reshape(-1, dim))
-    add_impulses(pos.data, vel.data, fluid.count, kinds, a, b, dv)
+    add_impulses(pos.data, vel.data, fluid.awake, kinds, a, b, dv)
 
 
 @parallel_kernel(fastmath=FASTMATH)

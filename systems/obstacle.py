@@ -142,10 +142,11 @@ class ObstacleCollision(esper.Processor):
         sim.detach(Obstacles)
 
     at_rest = True      # still obstacles keep resting water; motion is obstacle_motion's
+    sleeping_rows = True     # pushes out the awake rows only (systems/sleep.py)
 
     def process(self, dt):
         for _, (fluid, obs, pos, vel) in esper.get_components(*self.requires):
-            push_out(pos.data, vel.data, fluid.count, dt, obs.kinds, obs.params, obs.first,
+            push_out(pos.data, vel.data, fluid.awake, dt, obs.kinds, obs.params, obs.first,
                      obs.last, obs.vertices, obs.velocity)
 
 
@@ -153,8 +154,23 @@ class ObstacleMotion(esper.Processor):
     """Moves the kinematic obstacles (those with an amplitude) and their boundary particles at
     the start of each substep, then sorts the boundary particles by cell again."""
     name = "obstacle_motion"
+    sleeping_rows = True     # moves boundary particles only; water in their way wakes (systems/sleep.py)
     stage = SOURCES
     requires = (Fluid, Obstacles, BoundaryParticles, CellGrid)
+
+    def wake_boxes(self, frame_dt):
+        """Where each moving obstacle's boundary particles are, and as far as they may move
+        within a frame (its script's top speed |amplitude|·2π/period)."""
+        boxes = []
+        for _, (_, obs, boundary, _) in esper.get_components(*self.requires):
+            dim = boundary.position.shape[1]
+            for k in np.flatnonzero(np.any(obs.amplitude != 0.0, axis=1)):
+                sites = boundary.position[boundary.owner == k]
+                if len(sites):
+                    top = np.abs(obs.amplitude[k, :dim]) * 2.0 * np.pi / obs.period[k]
+                    reach = top * frame_dt
+                    boxes.append((sites.min(axis=0) - reach, sites.max(axis=0) + reach))
+        return boxes
 
     def at_rest(self, speed):
         """No obstacle moves (systems/sleep.py)."""

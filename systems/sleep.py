@@ -31,10 +31,12 @@ and it keeps its last values, while it still serves as a neighbour of the awake 
 water above stands on it with its kept pressure. The grid sorts sleeping rows after the awake
 ones (``Fluid.awake``, ``CellGrid.layers``), so each system computes a prefix of the rows.
 Once a frame, before it (systems/core/sleeping.py), a particle wakes when something within
-reach, or in the water above it, moves faster than twice ``speed`` — water, the stirrer, or
-the reach of any other system that says where it acts (``wake_boxes``) — and every particle
-wakes while a system that may write rows is active without saying it writes only the awake
-ones (``sleeping_rows``), the gravity changes or walls are added. The drag then acts on each
+reach, or in the water above it, moves faster than twice ``speed`` — water, or the reach of a
+system that is not at rest and says where it acts this frame (``wake_boxes``: a stirrer, an
+impulse, a blast, an emitter, a drain, a moving obstacle) — and every particle wakes while a
+system that may write rows is active without saying it writes only the awake ones
+(``sleeping_rows``), or is not at rest without naming its reach (a turning gravity), the
+gravity changes or walls are added. The drag then acts on each
 particle with nothing faster than ``calm`` near it. With every particle asleep, the body
 sleeps whole.
 """

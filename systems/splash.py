@@ -77,6 +77,7 @@ class Splashes(esper.Processor):
     """Once a frame: the particles that left the surface, clustered, throttled, queued."""
     name = "splash"
     effect = "splash"
+    sleeping_rows = True     # reads the awake rows only: a sleeping one is not spray (systems/sleep.py)
     stage = FRAME
     requires = (Fluid, Splash, Position, Velocity, FluidNeighbours, BoundaryNeighbours,
                 ParticleId, Domain)
@@ -109,7 +110,7 @@ class Splashes(esper.Processor):
             grid = esper.try_component(ent, CellGrid)
             indirect = grid is not None and grid.indirect
             order = grid.order if indirect else NO_ORDER
-            rows = np.sort(spray_rows(pos.data, vel.data, fluid.count, nbrs.index, nbrs.count,
+            rows = np.sort(spray_rows(pos.data, vel.data, fluid.awake, nbrs.index, nbrs.count,
                                       walls.count, order, indirect,
                                       splash.neighbour_fraction * splash.full, splash.speed ** 2))
             spray = ids.data[rows]

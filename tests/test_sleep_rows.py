@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 
 from engine import Simulation
-from systems.core.components import CellGrid, Fluid, SleepRows
+from systems.core.components import BoundaryParticles, CellGrid, Fluid, SleepRows
 from systems.core.regions import Box
+from systems.obstacle import ObstacleMotion
 from systems.pbf import PBF
 
 SETTINGS = dict(speed=0.03, after=0.25, particles=True)
@@ -219,3 +220,130 @@ def test_queries_read_sleeping_water_as_water(half_asleep):
     assert np.all(np.abs(sim.surface_height(x) - top) < 2 * SPACING)
     sample = sim.sample([[1.5, 0.1]])
     assert 900.0 < sample.density[0] < 1100.0 and sample.wetness[0] > 0.9
+
+
+def far_from(sim, centre, distance):
+    return np.linalg.norm(sim.positions - np.asarray(centre), axis=1) > distance
+
+
+KICKS = {
+    "impulse": lambda sim: sim.apply_impulse(Box((1.45, 0.05), (1.55, 0.25)), (0.0, 0.4)),
+    "blast": lambda sim: sim.blast((1.5, 0.15), 0.1, 0.4),
+}
+
+
+@pytest.mark.parametrize("kind", sorted(KICKS))
+def test_a_kick_wakes_the_water_it_reaches_and_no_more(half_asleep, kind):
+    """An impulse or a blast wakes the particles in its region before it kicks them; the
+    rest of the sleeping basin sleeps on, bit for bit."""
+    snap, frame = half_asleep
+    sim = restored(snap)
+    first, ids = by_id(sim)
+    centre = np.array([1.5, 0.15])
+    kicked = ~far_from(sim, centre, 0.08)
+    assert np.all(np.isin(sim.ids[kicked], list(sleeping_ids(sim))))
+    start = {i: p for i, p in zip(sim.ids[kicked], sim.positions[kicked])}
+    KICKS[kind](sim)
+    stir_left(sim, frame + 1)
+    sim.step(FRAME)
+    assert set(start) <= set(sim.ids.tolist()) - sleeping_ids(sim)
+    moved = [np.linalg.norm(sim.positions[sim.ids == i][0] - p) for i, p in start.items()]
+    assert max(moved) > 1e-3                     # kicked at up to 0.4 m/s within that frame
+    last, _ = by_id(sim)
+    still = np.isin(ids, list(sleeping_ids(sim))) & (first["positions"][:, 0] > 1.8)
+    assert np.count_nonzero(still) > 50
+    for key in first:
+        assert np.array_equal(first[key][still], last[key][still]), key
+
+
+def test_an_emitter_wakes_the_water_its_jet_falls_into(half_asleep):
+    """A jet poured into the sleeping basin wakes the water it falls into by the frame it
+    reaches it, not the far side of the basin (which wakes as the waves spread)."""
+    snap, frame = half_asleep
+    sim = restored(snap)
+    emitter = sim.add_effect("emitter", position=(1.5, 0.5), direction=(0.0, -1.0), speed=1.0,
+                             width=0.06)
+    jet = sim.component(Fluid).next_id         # the ids from here on are the jet's
+    for k in range(30):                       # until the jet reaches the water
+        stir_left(sim, frame + 1 + k)
+        sim.step(FRAME)
+        if np.any(sim.positions[sim.ids >= jet, 1] < 0.3):
+            break
+    assert emitter.emitted > 0 and sim.component(Fluid).asleep > 0
+    asleep = np.isin(sim.ids, list(sleeping_ids(sim)))
+    x, y = sim.positions[:, 0], sim.positions[:, 1]
+    assert not np.any(asleep & (np.abs(x - 1.5) < 0.04) & (y > 0.2))     # under the jet
+    assert np.count_nonzero(asleep & (x > 1.75)) > 100                   # the far side
+
+
+def test_a_drain_wakes_the_water_in_it_before_it_takes_it(half_asleep):
+    """The water in a drain wakes and goes; the rest of the basin wakes as it flows after it
+    (the whole basin drains), not before: the far side sleeps on, bit for bit, in that frame."""
+    snap, frame = half_asleep
+    sim = restored(snap)
+    first, ids = by_id(sim)
+    drain = sim.add_effect("drain", lo=(1.9, 0.0), hi=(2.0, 0.08))
+    stir_left(sim, frame + 1)
+    sim.step(FRAME)
+    assert drain.removed > 0 and sim.component(Fluid).asleep > 0
+    last, after = by_id(sim)
+    gone = ~np.isin(ids, after)
+    assert np.all(first["positions"][gone, 0] > 1.85)
+    kept = np.isin(ids, list(sleeping_ids(sim))) & (first["positions"][:, 0] < 1.6)
+    kept &= first["positions"][:, 0] > WALL_X[1]
+    assert np.count_nonzero(kept) > 100
+    for key in first:
+        assert np.array_equal(first[key][kept], last[key][np.isin(after, ids[kept])]), key
+
+
+def right_basin_sleeps_again(sim, frame, frames=200):
+    """Step (stirring the left basin) until 95 % of the right basin sleeps again: the frames
+    it took, or None."""
+    for k in range(frames):
+        stir_left(sim, frame + 1 + k)
+        sim.step(FRAME)
+        right = sim.positions[:, 0] > WALL_X[1]
+        asleep = np.isin(sim.ids, list(sleeping_ids(sim)))
+        if np.count_nonzero(asleep & right) > 0.95 * np.count_nonzero(right):
+            return k
+    return None
+
+
+def test_a_still_obstacle_and_the_splash_effect_let_water_sleep(half_asleep):
+    """Neither keeps every particle awake: after the new obstacle's walls woke everything,
+    the still basin falls asleep again beside the stirred one."""
+    snap, frame = half_asleep
+    sim = restored(snap)
+    sim.add_effect("obstacle", shape="circle", centre=(0.45, 0.1), radius=0.05)
+    sim.add_effect("splash")
+    assert right_basin_sleeps_again(sim, frame) is not None
+
+
+def test_a_moving_obstacle_wakes_the_water_in_its_way_only(half_asleep):
+    """A paddle in the stirred basin lets the still one sleep again; the water it may reach
+    within a frame (its boundary particles, and as far as its script moves them) wakes."""
+    snap, frame = half_asleep
+    sim = restored(snap)
+    obstacles = sim.add_effect("obstacle", shape="box", lo=(0.2, 0.15), hi=(0.26, 0.4),
+                               amplitude=(0.05, 0.0), period=1.0)
+    assert right_basin_sleeps_again(sim, frame) is not None
+    motion = ObstacleMotion()
+    with sim._body.in_world():
+        (lo, hi), = motion.wake_boxes(FRAME)
+    sites = sim.component(BoundaryParticles)
+    paddle = sites.position[sites.owner == 0]
+    reach = 0.05 * 2.0 * np.pi * FRAME           # its top speed over a frame, along x
+    assert np.allclose(lo, paddle.min(axis=0) - [reach, 0.0])
+    assert np.allclose(hi, paddle.max(axis=0) + [reach, 0.0])
+    asleep = np.isin(sim.ids, list(sleeping_ids(sim)))
+    beside = np.all((sim.positions > lo - sim.h) & (sim.positions < hi + sim.h), axis=1)
+    assert np.any(beside) and not np.any(asleep & beside)
+    assert np.all(np.isfinite(sim.velocities)) and obstacles.kinds.tolist() == [1]
+
+
+def test_a_turning_gravity_wakes_every_particle(half_asleep):
+    snap, frame = half_asleep
+    sim = restored(snap)
+    sim.add_effect("gravity", turn=0.5)
+    sim.step(FRAME)
+    assert sim.component(Fluid).asleep == 0 and not sleeping_ids(sim)

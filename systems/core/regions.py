@@ -85,6 +85,11 @@ def as_region(name, value):
                     f"{{lo, hi}} / {{centre, radius}} mapping, got {type(value).__name__}")
 
 
+def packed_bounds(kind, a, b):
+    """The bounding box (lo, hi) of a packed region (kind, a, b)."""
+    return (a.copy(), b.copy()) if kind == BOX else (a - b[0], a + b[0])
+
+
 def region(name, value, dim):
     """``value`` checked as a region for a ``dim``-D body (``as_region``): (kind, a, b)
     float64 arrays."""
