@@ -81,13 +81,14 @@ def give(bodies, total, kernel):
 
 class BodyDrag(esper.Processor):
     name = "body_drag"
+    sleeping_rows = True     # the awake rows only: those near a body (systems/sleep.py)
     stage = FORCES
     requires = COUPLED + (Acceleration,)
 
     def process(self, dt):
         for ent, (fluid, bodies, pos, vel, mass, rho, kernel, material, boundary, bnbrs,
                   acc) in esper.get_components(*self.requires):
-            n = fluid.count
+            n = fluid.awake
             if bodies.count == 0 or n == 0:
                 continue
             out = per_body(bodies)
@@ -108,6 +109,7 @@ class BodyDrag(esper.Processor):
 
 class BodyPushOut(esper.Processor):
     name = "body_push_out"
+    sleeping_rows = True     # the awake rows only: those near a body (systems/sleep.py)
     stage = CONSTRAINTS
     requires = (Fluid, RigidBodies, Position, Velocity, Mass, Kernel)
 
@@ -115,7 +117,7 @@ class BodyPushOut(esper.Processor):
 
     def process(self, dt):
         for _, (fluid, bodies, pos, vel, mass, kernel) in esper.get_components(*self.requires):
-            n = fluid.count
+            n = fluid.awake
             if bodies.count == 0 or n == 0 or dt <= 0.0:
                 continue
             total = per_body(bodies)

@@ -46,6 +46,7 @@ def outflow_speeds(bodies, rest_density, gravity):
 
 class BodyFilmDrain(esper.Processor):
     name = "body_film_drain"
+    sleeping_rows = True     # the awake rows only: those near a body (systems/sleep.py)
     stage = CONSTRAINTS
     requires = (Fluid, RigidBodies, Position, Velocity, Kernel, Material, Gravity, Domain)
 
@@ -54,7 +55,7 @@ class BodyFilmDrain(esper.Processor):
     def process(self, dt):
         for _, (fluid, bodies, pos, vel, kernel, material, gravity, domain) in \
                 esper.get_components(*self.requires):
-            n = fluid.count
+            n = fluid.awake
             if bodies.count == 0 or n == 0 or dt <= 0.0:
                 continue
             speed = outflow_speeds(bodies, material.rest_density, gravity.vector)

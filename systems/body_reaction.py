@@ -17,6 +17,7 @@ class BodyReaction(esper.Processor):
     of the constraints: Integrate has drifted the water, so the positions the solver used are
     x − dt·v (PBF's own sorted buffers are untouched)."""
     name = "body_forces"
+    sleeping_rows = True     # the awake rows only: those near a body (systems/sleep.py)
     stage = CONSTRAINTS
     requires = COUPLED + (Pressure,)
 
@@ -25,7 +26,7 @@ class BodyReaction(esper.Processor):
     def process(self, dt):
         for ent, (fluid, bodies, pos, vel, mass, rho, kernel, material, boundary, bnbrs,
                   p) in esper.get_components(*self.requires):
-            n = fluid.count
+            n = fluid.awake
             if bodies.count == 0 or n == 0 or dt <= 0.0:
                 continue
             out = per_body(bodies)

@@ -189,8 +189,21 @@ def max_speed(bodies: RigidBodies) -> float:
 class BodyIntegrate(esper.Processor):
     """Symplectic Euler, contacts, placement of the boundary particles (module docstring)."""
     name = "body_integrate"
+    sleeping_rows = True     # moves the bodies only (systems/sleep.py)
     stage = CONSTRAINTS
     requires = (Fluid, RigidBodies, BoundaryParticles, CellGrid, Domain, Gravity)
+
+    def awake_boxes(self, frame_dt):
+        """Around each body, as far as the fastest body's surface moves within a frame: the
+        water a body floats on stays awake, since only awake particles push on bodies."""
+        boxes = []
+        for _, (_, bodies, *_) in esper.get_components(*self.requires):
+            reach = bodies.radius + bodies.max_speed * frame_dt
+            for k in range(bodies.count):
+                boxes.append((bodies.position[k] - reach[k], bodies.position[k] + reach[k]))
+        return boxes
+
+    wake_boxes = awake_boxes     # where a body that moves, or is pushed, may move water
 
     def at_rest(self, speed):
         """No body moves faster than ``speed`` (|v| + |ω| R), none is driven or pushed by
@@ -232,6 +245,7 @@ class BodyIntegrate(esper.Processor):
 class BodyFrame(esper.Processor):
     """After each frame: the forces the game applied for it (``apply_force``) are spent."""
     name = "body_frame"
+    sleeping_rows = True     # touches no rows (systems/sleep.py)
     stage = FRAME
     requires = (Fluid, RigidBodies)
 

@@ -31,14 +31,15 @@ and it keeps its last values, while it still serves as a neighbour of the awake 
 water above stands on it with its kept pressure. The grid sorts sleeping rows after the awake
 ones (``Fluid.awake``, ``CellGrid.layers``), so each system computes a prefix of the rows.
 Once a frame, before it (systems/core/sleeping.py), a particle wakes when something within
-reach, or in the water above it, moves faster than twice ``speed`` — water, or the reach of a
+reach, or in the water above it, moves faster than twice ``speed``: water, or the reach of a
 system that is not at rest and says where it acts this frame (``wake_boxes``: a stirrer, an
-impulse, a blast, an emitter, a drain, a moving obstacle) — and every particle wakes while a
+impulse, a blast, an emitter, a drain, a moving obstacle, a moving body). The water a system
+holds awake every frame (``awake_boxes``: around each floating body, which only awake
+particles push on) does not sleep, though the drag acts there. Every particle wakes while a
 system that may write rows is active without saying it writes only the awake ones
-(``sleeping_rows``), or is not at rest without naming its reach (a turning gravity), the
-gravity changes or walls are added. The drag then acts on each
-particle with nothing faster than ``calm`` near it. With every particle asleep, the body
-sleeps whole.
+(``sleeping_rows``), or is not at rest without naming its reach (a turning gravity), and when
+the gravity changes or walls are added. The drag then acts on each particle with nothing
+faster than ``calm`` near it. With every particle asleep, the body sleeps whole.
 """
 import math
 from dataclasses import dataclass
@@ -50,9 +51,9 @@ from systems.core import checks
 from systems.core.components import (BoundaryParticles, CellGrid, Fluid, Gravity, ListSkin,
                                      Phase, Position, SleepRows, Velocity)
 from systems.core.grid import INDEX
-from systems.core.sleeping import (ASLEEP, CALM, COLUMNS, STILL, WAKE_FACTOR, drag_calm_rows,
-                                   heat_box, heat_columns, heat_moving_cells, settle_rows,
-                                   spread_heat)
+from systems.core.sleeping import (ASLEEP, CALM, COLUMNS, MOVING, STILL, WAKE_FACTOR, WAKING,
+                                   drag_calm_rows, heat_box, heat_columns, heat_moving_cells,
+                                   settle_rows, spread_heat)
 from systems.core.stages import CONSTRAINTS, FORCES, SOURCES
 
 STILL_SHARE = 0.01      # the share of particles that may be faster than ``speed``
@@ -204,11 +205,15 @@ def before_frame(systems):
         everyone = (sleep.rows_gravity is None or walls != sleep.rows_walls
                     or not np.array_equal(gravity.vector, sleep.rows_gravity)
                     or rows_cannot_sleep(sleep.solver, lambda kind, e=ent: esper.try_component(e, kind)))
-        boxes = []
+        boxes, held = [], []
         for system in systems:
             if not getattr(system, "sleeping_rows", False):
                 everyone = True
-            elif not at_rest(system, sleep.speed):
+                continue
+            holds = getattr(system, "awake_boxes", None)
+            if holds is not None:
+                held += holds(sleep.last_frame)
+            if not at_rest(system, sleep.speed):
                 reach = getattr(system, "wake_boxes", None)
                 if reach is None:
                     everyone = True
@@ -229,6 +234,8 @@ def before_frame(systems):
                           grid.inv_cell, grid.dims, hot)
         for lo, hi in boxes:
             heat_box(lo, hi, grid.origin, grid.inv_cell, grid.dims, hot)
+        for lo, hi in held:          # kept awake, not kept from the drag
+            heat_box(lo, hi, grid.origin, grid.inv_cell, grid.dims, hot, MOVING | WAKING)
         g = gravity.vector
         if np.any(g != 0.0):
             axis = int(np.argmax(np.abs(g)))

@@ -341,6 +341,26 @@ def test_a_moving_obstacle_wakes_the_water_in_its_way_only(half_asleep):
     assert np.all(np.isfinite(sim.velocities)) and obstacles.kinds.tolist() == [1]
 
 
+def test_water_sleeps_beside_a_floating_body_and_holds_it_up(half_asleep):
+    """A crate floating in the still basin keeps the water it floats on awake (only awake
+    particles push on bodies) and lets the rest of the basin sleep; it stays afloat."""
+    snap, frame = half_asleep
+    sim = restored(snap)
+    box = sim.add_body("box", size=(0.12, 0.06), density=500.0, position=(1.5, 0.3))
+    heights = []
+    for k in range(300):
+        stir_left(sim, frame + 1 + k)
+        sim.step(FRAME)
+        heights.append(box.position[1])
+    right = sim.positions[:, 0] > WALL_X[1]
+    asleep = np.isin(sim.ids, list(sleeping_ids(sim)))
+    near = np.linalg.norm(sim.positions - box.position, axis=1) < 0.12
+    assert np.count_nonzero(asleep & right) > 0.5 * np.count_nonzero(right)
+    assert np.any(near) and not np.any(asleep & near)
+    last = np.array(heights[-60:])
+    assert last.max() - last.min() < 0.5 * SPACING and 0.25 < last.mean() < 0.3     # afloat
+
+
 def test_a_turning_gravity_wakes_every_particle(half_asleep):
     snap, frame = half_asleep
     sim = restored(snap)

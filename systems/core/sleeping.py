@@ -55,14 +55,15 @@ def heat_moving_cells(pos, vel, n, speeds, frame_dt, origin, inv_cell, dims, hot
                     hot[(zz * ny + yy) * nx + xx] |= numba.uint8(bits)
 
 
-def heat_box(lo, hi, origin, inv_cell, dims, hot):
-    """Both bits for the cells a box (lo, hi) of a system that moves water overlaps."""
+def heat_box(lo, hi, origin, inv_cell, dims, hot, bits=MOVING | FAST | WAKING):
+    """``bits`` (all of them: the reach of a system that moves water) for the cells a box
+    (lo, hi) overlaps."""
     d = len(lo)
     first = np.clip(((np.asarray(lo) - origin[:d]) * inv_cell).astype(np.int64), 0, dims[:d] - 1)
     last = np.clip(((np.asarray(hi) - origin[:d]) * inv_cell).astype(np.int64), 0, dims[:d] - 1)
     grid = hot.reshape(int(dims[2]), int(dims[1]), int(dims[0]))
     z = slice(first[2], last[2] + 1) if d == 3 else slice(0, 1)
-    grid[z, first[1]:last[1] + 1, first[0]:last[0] + 1] = MOVING | FAST | WAKING
+    grid[z, first[1]:last[1] + 1, first[0]:last[0] + 1] |= bits
 
 
 @numba.njit(cache=True)
