@@ -102,6 +102,6 @@ def print_scene(r, crates):
               f"fastest {r['right_fastest']:.4f} m/s")
     if r["crate_heights"] and r["crate_heights"][0]:
         heights = np.array(r["crate_heights"])       # (rounds, crates), after each round
-        print(f"  crates' heights after each timed round: "
+        print("  crates' heights after each timed round: "
               + "; ".join(" ".join(f"{y:.4f}" for y in row) for row in heights)
               + f" m (spread {1e3 * float(np.ptp(heights, axis=0).max()):.1f} mm)")
