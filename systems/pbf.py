@@ -85,6 +85,9 @@ class PBF:
     # sinking onto the floor went back up at 6 m/s). ε × (dt_ref/dt)², dt_ref the longest substep
     # of about the last stiffness_memory s, keeps it from jumping (XPBD's α/dt², Macklin 2016)
     stiffness_memory: float = 0.2      # s; 0 turns it off
+    # the substep (s) at which ε is relaxation·D0: a shorter one softens the whole λ, so water
+    # at rest stays as compressed at any substep (``epsilon``); 0: the memory acts instead
+    stiffness_dt: float = 0.0
     # the λ pass keeps each pair's ∇W and s_corr for the correction pass (systems/pbf_kernels.py):
     # time for memory, (dim + 1) values a fluid pair and dim a wall pair in the body's float type
     pair_data: bool = True
@@ -117,7 +120,7 @@ class PBF:
     pass_seconds: dict = field(default_factory=dict)
 
     OPTIONS = ("iterations", "relaxation", "tensile_k", "stiffness_memory", "pair_data",
-               "chebyshev", "one_search")
+               "chebyshev", "one_search", "stiffness_dt")
 
     @classmethod
     def from_options(cls, **options):
@@ -125,7 +128,7 @@ class PBF:
         s = cls()
         if "iterations" in options:
             s.iterations = checks.integer("iterations", options["iterations"], minimum=1)
-        for key in ("relaxation", "tensile_k", "stiffness_memory"):
+        for key in ("relaxation", "tensile_k", "stiffness_memory", "stiffness_dt"):
             if key in options:
                 setattr(s, key, checks.number(key, options[key], non_negative=True))
         if "chebyshev" in options:   # ρ < 1, or ω grows past 2 and the iteration diverges
@@ -167,6 +170,19 @@ class PBF:
         levels = [({"iterations": k, "chebyshev": self.chebyshev}, 1.0)]
         levels += [({"iterations": i, "chebyshev": 0.0}, (1 + i) / (1 + k)) for i in range(k - 1, 1, -1)]
         return levels
+
+    def epsilon(self, dt):
+        """ε of eq. 11 for a substep of dt. Jacobi leaves water at rest compressed by about
+        g dt² (D0 + ε) / (iterations × the D of its slowest mode), so with ``stiffness_dt`` the
+        whole denominator grows by r = (stiffness_dt / dt)² (never below 1), as XPBD's
+        compliance α/dt² does: a frame rate that changes, or a splash that shortens every
+        substep, leaves still water where it was, and water kept at short substeps by the CFL
+        limit is softer (docs/physics.md). Otherwise ε alone grows by the memory's ratio."""
+        d0 = self.stiffness_scale
+        if self.stiffness_dt > 0.0:
+            r = max(1.0, (self.stiffness_dt / dt) ** 2)
+            return d0 * ((1.0 + self.relaxation) * r - 1.0)
+        return self.relaxation * d0 * self.stiffness_ratio(dt)
 
     def chebyshev_omega(self, k):
         """Wang 2015's ω for iteration k (eq. 12, delay S = 1: a delay of 2 measured worse):
@@ -253,7 +269,7 @@ class PBFConstraints(esper.Processor):
             h = kernel.h
             if s.stiffness_scale <= 0.0:
                 s.stiffness_scale = rest_constraint_scale(kernel)
-            eps = s.relaxation * s.stiffness_scale * s.stiffness_ratio(dt)
+            eps = s.epsilon(dt)
             # no correction moves a particle too far at once: a tenth of h per iteration, and
             # in all no faster than StepControl.correction_speed
             cap = min(CORRECTION_CAP * h, control.correction_speed * dt / s.iterations)

@@ -82,6 +82,8 @@ def cases():
     out["scene-honey_water-wcsph"] = lambda: scenes.build("honey_water", spacing=0.06,
                                                            solver="wcsph", preset=None)
     out["pool-game-fast"] = lambda: scenes.pool(particles=2000, preset="fast")
+    # the fast preset where its substeps shorten (the pool keeps 2 a frame)
+    out["dam_break-fast"] = lambda: scenes.dam_break(spacing=0.05, preset="fast")
     return out
 
 
