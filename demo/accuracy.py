@@ -68,8 +68,8 @@ def build(scene, solver, preset, cfl, options, particles):
         kwargs["preset"] = preset
     else:
         kwargs.update(solver=solver, cfl=cfl)
-        if options:
-            kwargs["solver_options"] = options
+    if options:                 # with a preset, over the preset's own
+        kwargs["solver_options"] = options
     if scene == "pool_at_rest":
         kwargs.update(width=2.0, depth=1.0)
     return scenes.build(scene, **kwargs)

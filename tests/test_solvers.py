@@ -131,29 +131,18 @@ def test_pbf_stiffness_dt_softens_the_whole_denominator_and_never_stiffens():
 
 @pytest.mark.parametrize("stiffness_dt", [1 / 120, 0.0])
 def test_pbf_with_stiffness_dt_keeps_a_still_pools_surface_when_its_substeps_shorten(stiffness_dt):
-    """A still fast-preset basin, calmed at 60 fps (2 substeps of 1/120 s a frame), then run
-    at 50 fps (3 of 1/150 s), as a game whose frame rate drops does. PBF's compression at
-    rest goes as dt² at fixed iterations: without ``stiffness_dt`` the water expands and its
-    surface rises by a tenth of a spacing and more; with it the surface holds within a 20th."""
-    spacing = 0.02
-    sim = Simulation(dim=2, domain=(1.0, 0.6), spacing=spacing, preset="fast",
-                     solver_options=dict(stiffness_dt=stiffness_dt))
-    sim.add_block((0.0, 0.0), (1.0, 0.3))
-    sim.add_effect("sleep", speed=1e-6, after=1e9, settle=0.5)     # its calm drag, no sleep
-    def surface():
-        return np.sort(sim.positions[:, 1])[-50:].mean()            # the top row
-    for _ in range(120):
-        sim.step(1 / 60)
-    assert sim.last_step.substeps == 2
-    before = surface()
-    moved = []
-    for _ in range(30):
-        assert sim.step(1 / 50).substeps == 3
-        moved.append(abs(surface() - before))
+    """``python -m demo.frame_rate_drop``'s basin (fast preset, 2 cm), calmed at 60 fps (2
+    substeps of 1/120 s a frame), then run at 50 fps (3 of 1/150 s) as a game whose frame rate
+    drops does, and at 60 again. PBF's compression at rest goes as dt² at fixed iterations:
+    without ``stiffness_dt`` the water expands and its surface rises by a tenth of a spacing
+    and more; with it the surface holds within a 20th, both ways."""
+    from demo.frame_rate_drop import SPACING, run
+    _, (drop, _, substeps), (back, _, _) = run(stiffness_dt, 50.0, 0.5, calm=2.0)
+    assert substeps == 3
     if stiffness_dt > 0.0:
-        assert max(moved) < 0.05 * spacing
+        assert max(drop, back) < 0.05 * SPACING
     else:
-        assert max(moved) > 0.1 * spacing
+        assert drop > 0.1 * SPACING
 
 
 def test_pbf_chebyshev_weights_follow_wang_2015_and_one_is_plain_jacobi():
